@@ -1,0 +1,263 @@
+//! The Gymnasium-like environment: `reset(seed)` and `step(action)` over a
+//! task's world, with actions at camera pixels.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::arm::Trajectory;
+use crate::camera::Resolution;
+use crate::features::FeatureSet;
+use crate::render::{Frame, Renderer};
+use crate::scene::FLOOR_RGB;
+use crate::task::{TaskKind, TaskSpec};
+use crate::world::{static_boxes, BlockColour, Outcome, PhysicsConfig, SnapshotError, World};
+
+/// The paper's episode horizon.
+pub const PAPER_HORIZON: u32 = 8;
+
+/// Which primitive an action runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Primitive {
+    Pick,
+    Place,
+}
+
+/// A primitive at pixel `(u, v)` (column, row) of the top-down camera; the
+/// height comes from the depth image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Action {
+    pub primitive: Primitive,
+    pub u: u32,
+    pub v: u32,
+}
+
+impl Action {
+    pub fn pick(u: u32, v: u32) -> Self {
+        Self { primitive: Primitive::Pick, u, v }
+    }
+
+    pub fn place(u: u32, v: u32) -> Self {
+        Self { primitive: Primitive::Place, u, v }
+    }
+}
+
+/// Settings of an environment.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvConfig {
+    pub task: TaskKind,
+    pub resolution: Resolution,
+    /// Steps after which an episode is cut off (the paper: 8).
+    pub horizon: u32,
+    #[serde(default)]
+    pub physics: PhysicsConfig,
+}
+
+impl EnvConfig {
+    /// The paper's settings for `task`.
+    pub fn paper(task: TaskKind) -> Self {
+        Self { task, resolution: Resolution::PAPER, horizon: PAPER_HORIZON, physics: PhysicsConfig::default() }
+    }
+
+    #[must_use]
+    pub fn with_resolution(self, resolution: Resolution) -> Self {
+        Self { resolution, ..self }
+    }
+}
+
+/// What the agent sees: the RGB-D frame and the colour of the held block.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Observation {
+    pub frame: Frame,
+    pub held: Option<BlockColour>,
+}
+
+/// Details of one step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StepInfo {
+    /// Steps taken in this episode, this one included.
+    pub t: u32,
+    pub outcome: Outcome,
+    /// The new state is a goal state.
+    pub goal: bool,
+    /// The horizon was reached without the goal.
+    pub truncated: bool,
+    /// A block fell off the table: the goal can no longer be reached.
+    pub block_lost: bool,
+    /// The arm's joint trajectory for this primitive (empty when the
+    /// primitive did not move the arm).
+    pub trajectory: Trajectory,
+}
+
+/// The result of a step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Step {
+    pub observation: Observation,
+    pub features: FeatureSet,
+    /// The episode is over (goal, horizon, or a lost block).
+    pub done: bool,
+    pub info: StepInfo,
+}
+
+/// An action the environment cannot take; nothing changes.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ActionError {
+    #[error("pixel ({u}, {v}) is outside the {resolution} image")]
+    OutOfImage { u: u32, v: u32, resolution: Resolution },
+    #[error("the episode is over; call reset first")]
+    EpisodeOver,
+}
+
+/// The environment.
+pub struct Env {
+    config: EnvConfig,
+    spec: &'static TaskSpec,
+    renderer: Renderer,
+    world: World,
+    seed: u64,
+    t: u32,
+    frame: Frame,
+    features: FeatureSet,
+    done: bool,
+}
+
+impl Env {
+    /// An environment, reset to `seed`.
+    pub fn new(config: EnvConfig, seed: u64) -> Self {
+        let spec = config.task.spec();
+        let renderer = Renderer::new(config.resolution, &static_boxes(spec.layout), FLOOR_RGB);
+        let world = spawn_world(spec, config.physics, seed);
+        let frame = renderer.render(&world.block_boxes());
+        let features = (spec.features)(&world);
+        Self { config, spec, renderer, world, seed, t: 0, frame, features, done: false }
+    }
+
+    /// Starts a new episode from `seed`: the same seed always gives the
+    /// same scene.
+    pub fn reset(&mut self, seed: u64) -> Observation {
+        self.world = spawn_world(self.spec, self.config.physics, seed);
+        self.seed = seed;
+        self.t = 0;
+        self.done = false;
+        self.refresh();
+        self.observation()
+    }
+
+    /// Runs `action`; an out-of-image pixel or a step after the end is an
+    /// error and changes nothing.
+    pub fn step(&mut self, action: Action) -> Result<Step, ActionError> {
+        let res = self.config.resolution;
+        if self.done {
+            return Err(ActionError::EpisodeOver);
+        }
+        if !res.contains(action.u, action.v) {
+            return Err(ActionError::OutOfImage { u: action.u, v: action.v, resolution: res });
+        }
+        let xy = res.world_xy_from_pixel(action.u, action.v);
+        let z = self.frame.height_at(action.u, action.v);
+        let (outcome, trajectory) = match action.primitive {
+            Primitive::Pick => self.world.pick(xy.x, xy.y, z),
+            Primitive::Place => self.world.place(xy.x, xy.y, z),
+        };
+        self.t += 1;
+        self.refresh();
+        let goal = (self.spec.is_goal)(self.features);
+        let block_lost = self.world.blocks().iter().any(|b| b.lost);
+        let truncated = !goal && self.t >= self.config.horizon;
+        self.done = goal || truncated || block_lost;
+        let info = StepInfo { t: self.t, outcome, goal, truncated, block_lost, trajectory };
+        Ok(Step { observation: self.observation(), features: self.features, done: self.done, info })
+    }
+
+    fn refresh(&mut self) {
+        self.frame = self.renderer.render(&self.world.block_boxes());
+        self.features = (self.spec.features)(&self.world);
+    }
+
+    pub fn observation(&self) -> Observation {
+        let held = self.world.held().map(|i| self.world.block(i).colour);
+        Observation { frame: self.frame.clone(), held }
+    }
+
+    /// The current frame, without copying.
+    pub fn frame(&self) -> &Frame {
+        &self.frame
+    }
+
+    pub fn features(&self) -> FeatureSet {
+        self.features
+    }
+
+    pub fn is_goal(&self) -> bool {
+        (self.spec.is_goal)(self.features)
+    }
+
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    pub fn t(&self) -> u32 {
+        self.t
+    }
+
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    pub fn config(&self) -> &EnvConfig {
+        &self.config
+    }
+
+    pub fn spec(&self) -> &'static TaskSpec {
+        self.spec
+    }
+
+    /// The world, for oracles, feature detectors and viewers (not agents).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Hash of the exact world state (see [`World::state_hash`]).
+    pub fn state_hash(&self) -> u64 {
+        self.world.state_hash()
+    }
+}
+
+/// A copy of an environment's whole state, to restore later (undo, tests).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EnvSnapshot {
+    pub config: EnvConfig,
+    pub seed: u64,
+    pub t: u32,
+    pub done: bool,
+    /// [`World::snapshot`] bytes.
+    pub world: Vec<u8>,
+}
+
+impl Env {
+    /// The whole state, rapier's included.
+    pub fn snapshot(&self) -> EnvSnapshot {
+        EnvSnapshot { config: self.config, seed: self.seed, t: self.t, done: self.done, world: self.world.snapshot() }
+    }
+
+    /// The environment a snapshot was taken of; stepping it continues
+    /// exactly as the original would have.
+    pub fn restore(snapshot: &EnvSnapshot) -> Result<Self, SnapshotError> {
+        let mut env = Self::new(snapshot.config, snapshot.seed);
+        env.world = World::restore(&snapshot.world)?;
+        env.t = snapshot.t;
+        env.done = snapshot.done;
+        env.refresh();
+        Ok(env)
+    }
+}
+
+fn spawn_world(spec: &TaskSpec, physics: PhysicsConfig, seed: u64) -> World {
+    let mut world = World::new(spec.layout, physics);
+    (spec.spawn)(&mut world, &mut ChaCha8Rng::seed_from_u64(seed));
+    world.settle();
+    world
+}

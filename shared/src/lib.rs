@@ -1,0 +1,17 @@
+//! DQRM Lab's library: the simulated world, the tasks, reward machines and
+//! networks, and every type that crosses a process or the network. Pure: no
+//! files, clock, network or global RNG; builds for `wasm32-unknown-unknown`.
+
+pub mod arm;
+pub mod camera;
+pub mod convert;
+pub mod hash;
+pub mod render;
+pub mod scene;
+pub mod world;
+pub mod env;
+pub mod features;
+pub mod policy;
+pub mod seeds;
+pub mod task;
+pub mod episode;
