@@ -6,6 +6,8 @@
 //! before the world changes. Trigonometry goes through `libm`, so
 //! trajectories are the same bits natively and in wasm.
 
+use std::f64::consts::{FRAC_PI_2, PI};
+
 use nalgebra::{Matrix4, Matrix6, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
@@ -14,14 +16,8 @@ use crate::scene::HOVER_HEIGHT;
 /// UR5 standard DH parameters (Universal Robots): `d`, `a`, `alpha`.
 const DH_D: [f64; 6] = [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823];
 const DH_A: [f64; 6] = [0.0, -0.425, -0.39225, 0.0, 0.0, 0.0];
-const DH_ALPHA: [f64; 6] = [
-    std::f64::consts::FRAC_PI_2,
-    0.0,
-    0.0,
-    std::f64::consts::FRAC_PI_2,
-    -std::f64::consts::FRAC_PI_2,
-    0.0,
-];
+const DH_ALPHA: [f64; 6] =
+    [std::f64::consts::FRAC_PI_2, 0.0, 0.0, std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2, 0.0];
 /// Length of the suction tool along the flange's `z`.
 pub const TOOL_LENGTH: f64 = 0.10;
 /// Joint limits: ±2π, except the elbow at ±π.
@@ -37,7 +33,7 @@ const JOINT_LIMIT: [f64; 6] = [
 /// camera's view (so a held block is not in the image).
 pub const HOME_POINT: [f64; 3] = [0.25, 0.0, 0.35];
 /// The seed of the first IK solve: elbow up, wrist down.
-const SEED: [f64; 6] = [std::f64::consts::PI, -1.5708, 1.5708, -1.5708, -1.5708, 0.0];
+const SEED: [f64; 6] = [PI, -FRAC_PI_2, FRAC_PI_2, -FRAC_PI_2, -FRAC_PI_2, 0.0];
 /// Speed of the tool along straight segments, m/s (Ravens' 0.5 m/s pace);
 /// trajectories are timed with it.
 pub const TOOL_SPEED: f64 = 0.5;

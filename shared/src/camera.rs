@@ -79,10 +79,7 @@ impl Resolution {
     /// World `(x, y)` of the centre of pixel `(u, v)`.
     pub fn world_xy_from_pixel(self, u: u32, v: u32) -> Point2<f32> {
         let s = self.pixel_size();
-        Point2::new(
-            WORKSPACE_X.0 + (v as f32 + 0.5) * s,
-            WORKSPACE_Y.0 + (u as f32 + 0.5) * s,
-        )
+        Point2::new(WORKSPACE_X.0 + (v as f32 + 0.5) * s, WORKSPACE_Y.0 + (u as f32 + 0.5) * s)
     }
 
     /// World point of pixel `(u, v)` at height `z` (from the depth image).

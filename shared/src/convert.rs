@@ -21,11 +21,7 @@ pub fn vector_to_array(v: Vector) -> [f32; 3] {
 
 /// The columns of a rotation: `axes[i]` is local axis `i` in world space.
 pub fn rotation_axes(r: Rotation) -> [[f32; 3]; 3] {
-    [
-        vector_to_array(r * Vector::X),
-        vector_to_array(r * Vector::Y),
-        vector_to_array(r * Vector::Z),
-    ]
+    [vector_to_array(r * Vector::X), vector_to_array(r * Vector::Y), vector_to_array(r * Vector::Z)]
 }
 
 /// Quaternion as `[x, y, z, w]`.

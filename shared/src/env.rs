@@ -226,6 +226,18 @@ impl Env {
     }
 }
 
+impl std::fmt::Debug for Env {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Env")
+            .field("task", &self.config.task)
+            .field("seed", &self.seed)
+            .field("t", &self.t)
+            .field("features", &self.features.describe(self.spec.propositions))
+            .field("done", &self.done)
+            .finish()
+    }
+}
+
 /// A copy of an environment's whole state, to restore later (undo, tests).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EnvSnapshot {

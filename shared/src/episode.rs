@@ -75,7 +75,9 @@ pub enum EpisodeError {
     Format { line: usize, found: String },
     #[error("line {line}: version {found} is newer than this build reads ({EPISODE_VERSION}); update DQRM Lab")]
     Version { line: usize, found: u32 },
-    #[error("line {line}: propositions differ from today's {task} task: the file was written by an incompatible build")]
+    #[error(
+        "line {line}: propositions differ from today's {task} task: the file was written by an incompatible build"
+    )]
     Propositions { line: usize, task: TaskKind },
     #[error("line {line}: {message}")]
     Invalid { line: usize, message: String },
@@ -167,11 +169,7 @@ fn parse_line(json: &str, line: usize) -> Result<Episode, EpisodeError> {
 
 /// Parses a JSON Lines file of episodes; blank lines are skipped.
 pub fn parse_jsonl(text: &str) -> Result<Vec<Episode>, EpisodeError> {
-    text.lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| parse_line(l, i + 1))
-        .collect()
+    text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()).map(|(i, l)| parse_line(l, i + 1)).collect()
 }
 
 /// Episodes as JSON Lines text.

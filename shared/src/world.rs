@@ -162,25 +162,22 @@ impl World {
         for b in static_boxes(layout) {
             let [x, y, z] = b.centre;
             let [hx, hy, hz] = b.half;
-            let c = ColliderBuilder::cuboid(hx, hy, hz)
-                .translation(Vector::new(x, y, z))
-                .friction(FRICTION);
+            let c = ColliderBuilder::cuboid(hx, hy, hz).translation(Vector::new(x, y, z)).friction(FRICTION);
             physics.insert_collider(c, Some(ground));
         }
         Self { physics, config, layout, blocks: vec![], held: None, sim_steps: 0, home: arm::home() }
     }
 
-    /// Adds a block resting flat on the table at `(x, y)` with `yaw`
-    /// radians; call [`World::settle`] once all are added.
-    pub fn add_block(&mut self, colour: BlockColour, x: f32, y: f32, yaw: f32) -> usize {
+    /// Adds a block with its centre at `centre`, turned `yaw` radians about
+    /// `z`; call [`World::settle`] once all are added.
+    pub fn add_block(&mut self, colour: BlockColour, centre: [f32; 3], yaw: f32) -> usize {
         let index = self.blocks.len();
         let rotation = Rotation::from_rotation_z(yaw);
+        let [x, y, z] = centre;
         let body = RigidBodyBuilder::dynamic()
-            .pose(Pose::from_parts(Vector::new(x, y, BLOCK_HALF), rotation))
+            .pose(Pose::from_parts(Vector::new(x, y, z), rotation))
             .user_data(index as u128 + 1);
-        let collider = ColliderBuilder::cuboid(BLOCK_HALF, BLOCK_HALF, BLOCK_HALF)
-            .mass(BLOCK_MASS)
-            .friction(FRICTION);
+        let collider = ColliderBuilder::cuboid(BLOCK_HALF, BLOCK_HALF, BLOCK_HALF).mass(BLOCK_MASS).friction(FRICTION);
         let (body, _) = self.physics.insert(body, collider);
         self.blocks.push(Block { body, colour, lost: false });
         index
@@ -297,14 +294,14 @@ impl World {
         body.set_linvel(Vector::ZERO, true);
         body.set_angvel(Vector::ZERO, true);
         self.held = None;
-        let settle_steps = self.settle();
-        let lost = self.mark_lost();
+        let (settle_steps, lost) = self.settle();
         (Outcome::Placed { block: held.block, lost, settle_steps }, trajectory)
     }
 
-    /// Steps until every block is at rest or the settle budget is spent;
-    /// returns the steps taken. Blocks at rest are put to sleep.
-    pub fn settle(&mut self) -> u32 {
+    /// Steps until every block is at rest or the settle budget is spent,
+    /// puts the blocks to sleep and takes those that fell off the table out
+    /// of the simulation; returns the steps taken and the newly lost blocks.
+    pub fn settle(&mut self) -> (u32, Vec<usize>) {
         let max_steps = (self.config.max_settle_time / self.config.dt).ceil() as u32;
         let mut steps = 0;
         while steps < max_steps {
@@ -321,7 +318,7 @@ impl World {
                 body.sleep();
             }
         }
-        steps
+        (steps, self.mark_lost())
     }
 
     fn at_rest(&self) -> bool {
@@ -407,17 +404,18 @@ pub fn static_boxes(layout: Layout) -> Vec<RenderBox> {
     let (x0, x1) = WORKSPACE_X;
     let (y0, y1) = WORKSPACE_Y;
     let table_half = [(x1 - x0) / 2.0 + TABLE_MARGIN, (y1 - y0) / 2.0 + TABLE_MARGIN, TABLE_THICKNESS / 2.0];
-    let mut boxes = vec![RenderBox::aligned(
-        [(x0 + x1) / 2.0, (y0 + y1) / 2.0, -TABLE_THICKNESS / 2.0],
-        table_half,
-        TABLE_RGB,
-    )];
+    let mut boxes =
+        vec![RenderBox::aligned([(x0 + x1) / 2.0, (y0 + y1) / 2.0, -TABLE_THICKNESS / 2.0], table_half, TABLE_RGB)];
     if layout.container {
         let (cx, cy) = CONTAINER_CENTRE;
         let hx = CONTAINER_INNER.0 / 2.0 + CONTAINER_WALL_T;
         let hy = CONTAINER_INNER.1 / 2.0 + CONTAINER_WALL_T;
         let (t, h) = (CONTAINER_WALL_T / 2.0, CONTAINER_WALL_H / 2.0);
-        boxes.push(RenderBox::aligned([cx, cy, CONTAINER_FLOOR_T / 2.0], [hx, hy, CONTAINER_FLOOR_T / 2.0], CONTAINER_RGB));
+        boxes.push(RenderBox::aligned(
+            [cx, cy, CONTAINER_FLOOR_T / 2.0],
+            [hx, hy, CONTAINER_FLOOR_T / 2.0],
+            CONTAINER_RGB,
+        ));
         for s in [-1.0, 1.0] {
             boxes.push(RenderBox::aligned([cx + s * (hx - t), cy, h], [t, hy, h], CONTAINER_RGB));
             boxes.push(RenderBox::aligned([cx, cy + s * (hy - t), h], [hx, t, h], CONTAINER_RGB));

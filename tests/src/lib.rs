@@ -1,1 +1,9 @@
+//! End-to-end tests of DQRM Lab live in `tests/`; this library holds their
+//! shared helpers.
 
+use std::path::PathBuf;
+
+/// The workspace root.
+pub fn workspace_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ lives in the workspace").to_path_buf()
+}

@@ -1,1 +1,38 @@
-fn main(){}
+//! `trainer`: DQRM Lab's command-line tool. `main` only parses and
+//! dispatches; each command lives in `cmd/`.
+
+mod cmd;
+mod files;
+mod image;
+mod progress;
+
+use clap::{Parser, Subcommand};
+
+/// DQRM Lab: reward machines for vision-based pick-and-place (Camacho et al.).
+#[derive(Parser)]
+#[command(version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Generate oracle demonstrations (JSON Lines episodes).
+    Demos(cmd::demos::Args),
+    /// Render a task's initial scene (RGB and depth) to PNG.
+    Render(cmd::render::Args),
+    /// Replay an episode file and check it reproduces every step exactly.
+    Replay(cmd::replay::Args),
+    /// Benchmark the world (physics, rendering, episodes).
+    Bench(cmd::bench::Args),
+}
+
+fn main() -> anyhow::Result<()> {
+    match Cli::parse().command {
+        Command::Demos(args) => cmd::demos::run(args),
+        Command::Render(args) => cmd::render::run(args),
+        Command::Replay(args) => cmd::replay::run(args),
+        Command::Bench(args) => cmd::bench::run(args),
+    }
+}

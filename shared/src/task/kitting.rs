@@ -11,7 +11,7 @@ use super::{pixel_over, rests_in_plate, rests_on_table, sample_positions, Oracle
 use crate::env::{Action, Env};
 use crate::features::FeatureSet;
 use crate::policy::Policy;
-use crate::scene::{plate_centre, CONTAINER_CENTRE, CONTAINER_INNER, CONTAINER_WALL_T, WORKSPACE_Y};
+use crate::scene::{plate_centre, BLOCK_HALF, CONTAINER_CENTRE, CONTAINER_INNER, CONTAINER_WALL_T, WORKSPACE_Y};
 use crate::world::{BlockColour, Layout, World};
 
 /// For each block (red, green, blue): on the table, in the gripper, in
@@ -56,7 +56,7 @@ fn spawn(world: &mut World, rng: &mut ChaCha8Rng) {
     let container_left = CONTAINER_CENTRE.1 - CONTAINER_INNER.1 / 2.0 - CONTAINER_WALL_T;
     let positions = sample_positions(rng, 3, (WORKSPACE_Y.0, container_left));
     for (colour, (x, y, yaw)) in BlockColour::ALL.into_iter().zip(positions) {
-        world.add_block(colour, x, y, yaw);
+        world.add_block(colour, [x, y, BLOCK_HALF], yaw);
     }
 }
 

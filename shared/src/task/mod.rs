@@ -139,8 +139,5 @@ pub fn sample_positions(rng: &mut ChaCha8Rng, n: usize, y_range: (f32, f32)) -> 
 
 /// The pixel over world `(x, y)`, for oracles.
 pub fn pixel_over(env: &Env, x: f32, y: f32) -> (u32, u32) {
-    env.config()
-        .resolution
-        .pixel_from_world(x, y)
-        .expect("oracle targets should lie in the workspace")
+    env.config().resolution.pixel_from_world(x, y).expect("oracle targets should lie in the workspace")
 }

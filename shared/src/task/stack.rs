@@ -14,17 +14,10 @@ use super::{pixel_over, rests_on, rests_on_table, sample_positions, OracleOrder,
 use crate::env::{Action, Env};
 use crate::features::FeatureSet;
 use crate::policy::Policy;
-use crate::scene::WORKSPACE_Y;
+use crate::scene::{BLOCK_HALF, WORKSPACE_Y};
 use crate::world::{BlockColour, Layout, World};
 
-pub const PROPOSITIONS: [&str; 6] = [
-    "a_on_table",
-    "a_in_gripper",
-    "a_on_b",
-    "b_on_table",
-    "b_in_gripper",
-    "b_on_a",
-];
+pub const PROPOSITIONS: [&str; 6] = ["a_on_table", "a_in_gripper", "a_on_b", "b_on_table", "b_in_gripper", "b_on_a"];
 
 pub const SPEC: TaskSpec = TaskSpec {
     kind: TaskKind::Stack,
@@ -40,7 +33,7 @@ pub const SPEC: TaskSpec = TaskSpec {
 
 fn spawn(world: &mut World, rng: &mut ChaCha8Rng) {
     for (x, y, yaw) in sample_positions(rng, 2, WORKSPACE_Y) {
-        world.add_block(BlockColour::Red, x, y, yaw);
+        world.add_block(BlockColour::Red, [x, y, BLOCK_HALF], yaw);
     }
 }
 

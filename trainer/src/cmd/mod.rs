@@ -1,0 +1,17 @@
+//! The trainer's commands, one module each.
+
+pub mod bench;
+pub mod demos;
+pub mod render;
+pub mod replay;
+
+use dqrm_shared::task::OracleOrder;
+
+/// `--order fixed|arbitrary`.
+pub fn parse_order(s: &str) -> Result<OracleOrder, String> {
+    match s {
+        "fixed" => Ok(OracleOrder::Fixed),
+        "arbitrary" => Ok(OracleOrder::Arbitrary),
+        _ => Err(format!("unknown order {s:?}; use fixed or arbitrary")),
+    }
+}

@@ -1,0 +1,74 @@
+//! The trainer's commands, run as a user runs them.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn trainer(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_trainer")).args(args).output().expect("the trainer binary runs")
+}
+
+fn tmp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dqrm-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+fn png_size(path: &Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).expect("png written");
+    assert_eq!(&bytes[1..4], b"PNG");
+    let be = |i: usize| u32::from_be_bytes(bytes[i..i + 4].try_into().expect("4 bytes"));
+    (be(16), be(20))
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn demos_then_replay_reproduces_every_episode() {
+    let dir = tmp_dir("demos");
+    let file = dir.join("demos.jsonl");
+    let f = file.to_str().expect("utf-8 path");
+    let args = ["demos", "--task", "kitting", "--n", "12", "--order", "fixed", "--res", "small", "--out", f];
+    let out = trainer(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = std::fs::read_to_string(&file).expect("demos written");
+    assert_eq!(text.lines().count(), 12);
+    let out = trainer(&["replay", f]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("all 12 episodes"));
+}
+
+#[test]
+fn render_writes_rgb_and_depth_pngs_at_the_chosen_resolution() {
+    let dir = tmp_dir("render");
+    let path = dir.join("scene.png");
+    let p = path.to_str().expect("utf-8");
+    let out = trainer(&["render", "--task", "stack", "--seed", "3", "--res", "160x80", "--out", p]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(png_size(&path), (160, 80));
+    assert_eq!(png_size(&dir.join("scene-depth.png")), (160, 80));
+}
+
+#[test]
+fn malformed_demo_file_is_a_clear_error() {
+    let dir = tmp_dir("bad");
+    let file = dir.join("bad.jsonl");
+    std::fs::write(&file, "{\"format\": \"dqrm-episode\", \"version\": 1,\n").expect("write");
+    let out = trainer(&["replay", file.to_str().expect("utf-8")]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(err.contains("not a valid episode file") && err.contains("line 1"), "{err}");
+}
+
+#[test]
+fn bad_arguments_are_rejected_with_a_reason() {
+    let out = trainer(&["demos", "--task", "juggling", "--out", "x.jsonl"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("known tasks: stack, kitting"), "{}", stderr(&out));
+    let out = trainer(&["render", "--task", "stack", "--res", "100x80", "--out", "x.png"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("not 2:1"), "{}", stderr(&out));
+    assert!(trainer(&["--help"]).status.success());
+}
