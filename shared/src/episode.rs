@@ -115,6 +115,11 @@ impl Episode {
         EnvConfig { task: self.task, resolution: self.resolution, horizon: self.horizon, physics }
     }
 
+    /// The abstract states `σ0 … σn` of the episode, for reward machines.
+    pub fn abstract_demo(&self) -> crate::rm::AbstractDemo {
+        std::iter::once(self.initial_features).chain(self.steps.iter().map(|s| s.features)).collect()
+    }
+
     pub fn actions(&self) -> impl Iterator<Item = Action> + '_ {
         self.steps.iter().map(|s| s.action)
     }

@@ -11,6 +11,7 @@ pub mod features;
 pub mod hash;
 pub mod policy;
 pub mod render;
+pub mod rm;
 pub mod scene;
 pub mod seeds;
 pub mod task;

@@ -24,6 +24,8 @@ enum Command {
     Render(cmd::render::Args),
     /// Replay an episode file and check it reproduces every step exactly.
     Replay(cmd::replay::Args),
+    /// Build and inspect reward machines.
+    Rm(cmd::rm::Args),
     /// Benchmark the world (physics, rendering, episodes).
     Bench(cmd::bench::Args),
 }
@@ -33,6 +35,7 @@ fn main() -> anyhow::Result<()> {
         Command::Demos(args) => cmd::demos::run(args),
         Command::Render(args) => cmd::render::run(args),
         Command::Replay(args) => cmd::replay::run(args),
+        Command::Rm(args) => cmd::rm::run(args),
         Command::Bench(args) => cmd::bench::run(args),
     }
 }

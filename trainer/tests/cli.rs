@@ -72,3 +72,26 @@ fn bad_arguments_are_rejected_with_a_reason() {
     assert!(stderr(&out).contains("not 2:1"), "{}", stderr(&out));
     assert!(trainer(&["--help"]).status.success());
 }
+
+#[test]
+fn rm_build_then_show_prints_the_chain() {
+    let dir = tmp_dir("rm");
+    let demos = dir.join("demos.jsonl");
+    let rm = dir.join("rm.json");
+    let (d, r) = (demos.to_str().expect("utf-8"), rm.to_str().expect("utf-8"));
+    let out = trainer(&["demos", "--task", "kitting", "--n", "5", "--res", "small", "--out", d]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = trainer(&["rm", "build", "--demos", d, "--out", r]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("kitting: 7 states, 6 edges, makespan Some(6)"), "{}", stderr(&out));
+    let out = trainer(&["rm", "show", r]);
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("u0     6   0.11765  I     {red_on_table, green_on_table, blue_on_table}"), "{table}");
+    assert!(table.contains("u6     0  -0.42857  G     {red_in_plate1, green_in_plate2, blue_in_plate3}"), "{table}");
+    let out = trainer(&["rm", "show", r, "--dot"]);
+    assert!(String::from_utf8_lossy(&out.stdout).starts_with("digraph rm_kitting"));
+    std::fs::write(&rm, "{\"format\": 3}").expect("write");
+    let out = trainer(&["rm", "show", r]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("is not a valid RM file"), "{}", stderr(&out));
+}

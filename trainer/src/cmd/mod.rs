@@ -4,6 +4,7 @@ pub mod bench;
 pub mod demos;
 pub mod render;
 pub mod replay;
+pub mod rm;
 
 use dqrm_shared::task::OracleOrder;
 
