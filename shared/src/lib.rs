@@ -16,3 +16,4 @@ pub mod scene;
 pub mod seeds;
 pub mod task;
 pub mod world;
+pub mod net;

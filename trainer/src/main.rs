@@ -5,6 +5,7 @@ mod cmd;
 mod files;
 mod image;
 mod progress;
+mod train;
 
 use clap::{Parser, Subcommand};
 

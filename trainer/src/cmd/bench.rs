@@ -25,6 +25,18 @@ pub struct Args {
     /// Repetitions per measurement.
     #[arg(long, default_value_t = 20)]
     reps: usize,
+    /// Network preset (net suite).
+    #[arg(long, default_value = "cpu")]
+    preset: dqrm_shared::net::NetPreset,
+    /// Resolution of the network input (net suite; default: the preset's).
+    #[arg(long)]
+    res: Option<Resolution>,
+    /// Input channels (net suite): 3 RGB + 3 RM states is stacking's DQRM.
+    #[arg(long, default_value_t = 6)]
+    in_ch: usize,
+    /// Batch size of the train step (net suite).
+    #[arg(long, default_value_t = 64)]
+    batch: usize,
     /// Render sizes, WxH, comma separated.
     #[arg(long, default_value = "320x160,160x80,64x32", value_delimiter = ',')]
     sizes: Vec<Resolution>,
@@ -34,11 +46,21 @@ pub struct Args {
 enum Suite {
     /// Pick+place with settling, renders, a whole kitting oracle episode.
     World,
+    /// Forward pass and batch-64 train step of the Q networks (CPU, Flex).
+    Net,
 }
 
 pub fn run(args: Args) -> Result<()> {
     match args.suite {
         Suite::World => world(&args),
+        Suite::Net => super::bench_net::run(
+            args.preset,
+            args.res.unwrap_or(args.preset.resolution()),
+            args.in_ch,
+            args.batch,
+            args.reps,
+            &burn::prelude::Device::flex(),
+        ),
     }
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! The trainer's commands, one module each.
 
 pub mod bench;
+pub mod bench_net;
 pub mod demos;
 pub mod render;
 pub mod replay;

@@ -1,0 +1,167 @@
+//! The fully convolutional encoder–decoder residual network of the paper's
+//! appendix (after Zeng et al., Ravens' `ResNet43_8s`): one Q value per
+//! pixel. `base 64, blocks 2` is exactly ResNet43_8s; the layer list matches
+//! `../shared/peers/torch_fcn_step.py` layer for layer.
+
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::PaddingConfig2d;
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+use burn::tensor::module::interpolate;
+use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
+
+/// Shape of one fully convolutional Q network.
+#[derive(Config, Debug, PartialEq)]
+pub struct FcnConfig {
+    /// Input channels: RGB, the held-block channel, the RM one-hot.
+    pub in_channels: usize,
+    /// Base width `c`: stages have `c, 2c, 4c, 8c` channels.
+    #[config(default = 16)]
+    pub base: usize,
+    /// Residual blocks per stage (2 in ResNet43_8s).
+    #[config(default = 1)]
+    pub blocks: usize,
+}
+
+/// A bottleneck residual block: 1×1 → ReLU → 3×3 → ReLU → 1×1, plus a 1×1
+/// projection shortcut in the first block of a stage, then ReLU (none in the
+/// head).
+#[derive(Module, Debug)]
+pub struct Block {
+    c1: Conv2d,
+    c2: Conv2d,
+    c3: Conv2d,
+    shortcut: Option<Conv2d>,
+    relu_out: bool,
+}
+
+impl Block {
+    fn new(cin: usize, mid: usize, cout: usize, stride: usize, project: bool, relu_out: bool, device: &Device) -> Self {
+        let conv = |i: usize, o: usize, k: usize, s: usize| {
+            Conv2dConfig::new([i, o], [k, k])
+                .with_stride([s, s])
+                .with_padding(PaddingConfig2d::Explicit(k / 2, k / 2, k / 2, k / 2))
+                .init(device)
+        };
+        Self {
+            c1: conv(cin, mid, 1, stride),
+            c2: conv(mid, mid, 3, 1),
+            c3: conv(mid, cout, 1, 1),
+            shortcut: project.then(|| conv(cin, cout, 1, stride)),
+            relu_out,
+        }
+    }
+
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let y = self.c3.forward(relu(self.c2.forward(relu(self.c1.forward(x.clone())))));
+        let skip = match &self.shortcut {
+            Some(conv) => conv.forward(x),
+            None => x,
+        };
+        let out = y + skip;
+        if self.relu_out {
+            relu(out)
+        } else {
+            out
+        }
+    }
+}
+
+fn stage(
+    cin: usize,
+    cout: usize,
+    stride: usize,
+    blocks: usize,
+    mid: Option<usize>,
+    relu_out: bool,
+    device: &Device,
+) -> Vec<Block> {
+    let mid = mid.unwrap_or(cout);
+    let mut out = vec![Block::new(cin, mid, cout, stride, true, relu_out, device)];
+    out.extend((1..blocks).map(|_| Block::new(cout, mid, cout, 1, false, relu_out, device)));
+    out
+}
+
+/// The network. `forward` maps `[batch, in_channels, H, W]` to
+/// `[batch, H, W]` Q values; `H` and `W` must be multiples of 8.
+#[derive(Module, Debug)]
+pub struct Fcn {
+    stem: Conv2d,
+    encoder: Vec<Block>,
+    bottleneck: Vec<Block>,
+    up1: Vec<Block>,
+    up2: Vec<Block>,
+    head: Vec<Block>,
+}
+
+impl FcnConfig {
+    pub fn init(&self, device: &Device) -> Fcn {
+        let (c, n) = (self.base, self.blocks);
+        let stem = Conv2dConfig::new([self.in_channels, c], [3, 3])
+            .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+            .init(device);
+        let mut encoder = stage(c, c, 1, n, None, true, device);
+        encoder.extend(stage(c, 2 * c, 2, n, None, true, device));
+        encoder.extend(stage(2 * c, 4 * c, 2, n, None, true, device));
+        encoder.extend(stage(4 * c, 8 * c, 2, n, None, true, device));
+        Fcn {
+            stem,
+            encoder,
+            bottleneck: stage(8 * c, 4 * c, 1, n, None, true, device),
+            up1: stage(4 * c, 2 * c, 1, n, None, true, device),
+            up2: stage(2 * c, c, 1, n, None, true, device),
+            head: stage(c, 1, 1, n, Some((c / 4).max(4)), false, device),
+        }
+    }
+
+    /// Multiply–accumulates of one forward pass of one image of `h × w`.
+    pub fn macs(&self, h: usize, w: usize) -> u64 {
+        let (c, n, i) = (self.base as u64, self.blocks as u64, self.in_channels as u64);
+        let px = |s: u64| (h as u64 / s) * (w as u64 / s);
+        // One block: 1×1 (cin→mid, at the output resolution), 3×3, 1×1, and
+        // the projection in the first block.
+        let block = |cin: u64, mid: u64, cout: u64, p: u64, project: bool| {
+            p * (cin * mid + 9 * mid * mid + mid * cout + if project { cin * cout } else { 0 })
+        };
+        let stage = |cin: u64, cout: u64, p: u64, mid: u64| {
+            block(cin, mid, cout, p, true) + (n - 1) * block(cout, mid, cout, p, false)
+        };
+        let head_mid = (c / 4).max(4);
+        px(1) * 9 * i * c
+            + stage(c, c, px(1), c)
+            + stage(c, 2 * c, px(2), 2 * c)
+            + stage(2 * c, 4 * c, px(4), 4 * c)
+            + stage(4 * c, 8 * c, px(8), 8 * c)
+            + stage(8 * c, 4 * c, px(8), 4 * c)
+            + stage(4 * c, 2 * c, px(4), 2 * c)
+            + stage(2 * c, c, px(2), c)
+            + stage(c, 1, px(1), head_mid)
+    }
+}
+
+impl Fcn {
+    /// `x`: `[batch, in_channels, H, W]` → Q values `[batch, H, W]`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<3> {
+        let mut x = relu(self.stem.forward(x));
+        for b in self.encoder.iter().chain(&self.bottleneck) {
+            x = b.forward(x);
+        }
+        for stage in [&self.up1, &self.up2, &self.head] {
+            x = upsample2(x);
+            for b in stage {
+                x = b.forward(x);
+            }
+        }
+        let [batch, _, h, w] = x.dims();
+        x.reshape([batch, h, w])
+    }
+}
+
+/// Bilinear ×2, half-pixel mapping (PyTorch's `align_corners=False`).
+fn upsample2(x: Tensor<4>) -> Tensor<4> {
+    let [_, _, h, w] = x.dims();
+    let options = InterpolateOptions::new(InterpolateMode::Bilinear)
+        .with_align_corners(false)
+        .with_output_size([2 * h, 2 * w]);
+    interpolate(x, options)
+}

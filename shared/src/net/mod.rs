@@ -1,0 +1,170 @@
+//! The pick and place Q networks (burn), their inputs, heatmaps and greedy
+//! actions, and the checkpoint format. The browser loads the same
+//! definitions and weights.
+
+pub mod checkpoint;
+pub mod fcn;
+pub mod input;
+
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::camera::Resolution;
+use crate::env::{Action, Primitive};
+pub use fcn::{Fcn, FcnConfig};
+pub use input::InputSpec;
+
+/// Network sizes, chosen per machine.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NetPreset {
+    /// The paper: ResNet43_8s (base 64, 2 blocks per stage) at 320×160, for a GPU.
+    Paper,
+    /// The CPU preset, chosen by measurement (docs/BENCHMARKS.md): base 16,
+    /// 1 block per stage at 64×32.
+    Cpu,
+}
+
+impl NetPreset {
+    pub fn resolution(self) -> Resolution {
+        match self {
+            Self::Paper => Resolution::PAPER,
+            Self::Cpu => Resolution::SMALL,
+        }
+    }
+
+    /// `(base, blocks)`.
+    pub fn size(self) -> (usize, usize) {
+        match self {
+            Self::Paper => (64, 2),
+            Self::Cpu => (16, 1),
+        }
+    }
+
+    pub fn fcn(self, in_channels: usize) -> FcnConfig {
+        let (base, blocks) = self.size();
+        FcnConfig::new(in_channels).with_base(base).with_blocks(blocks)
+    }
+}
+
+impl std::str::FromStr for NetPreset {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "paper" => Ok(Self::Paper),
+            "cpu" => Ok(Self::Cpu),
+            _ => Err(format!("unknown preset {s:?}; use paper or cpu")),
+        }
+    }
+}
+
+/// The two networks: one pick heatmap, one place heatmap.
+#[derive(Module, Debug)]
+pub struct PickPlaceNet {
+    pub pick: Fcn,
+    pub place: Fcn,
+}
+
+impl PickPlaceNet {
+    pub fn new(config: &FcnConfig, device: &Device) -> Self {
+        Self { pick: config.init(device), place: config.init(device) }
+    }
+
+    /// `x`: `[batch, C, H, W]` → (pick, place) Q values, each `[batch, H, W]`.
+    pub fn forward(&self, x: Tensor<4>) -> (Tensor<3>, Tensor<3>) {
+        (self.pick.forward(x.clone()), self.place.forward(x))
+    }
+
+    /// Both heatmaps of one encoded observation.
+    pub fn heatmaps(&self, spec: &InputSpec, input: Vec<f32>, device: &Device) -> Heatmaps {
+        let res = spec.resolution;
+        let shape = [1, spec.channels(), res.height as usize, res.width as usize];
+        let x = Tensor::<4>::from_data(TensorData::new(input, shape), device);
+        let (pick, place) = self.forward(x);
+        Heatmaps { resolution: res, pick: to_vec(pick), place: to_vec(place) }
+    }
+}
+
+fn to_vec(t: Tensor<3>) -> Vec<f32> {
+    t.into_data().try_into_vec::<f32>().expect("Q values should be f32")
+}
+
+/// The pick and place Q heatmaps of one state, row-major `H × W`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Heatmaps {
+    pub resolution: Resolution,
+    pub pick: Vec<f32>,
+    pub place: Vec<f32>,
+}
+
+impl Heatmaps {
+    /// The greedy action: the argmax over both heatmaps (the primitive whose
+    /// heatmap holds the highest Q), and its Q. Ties go to pick, then to the
+    /// lowest pixel index.
+    pub fn greedy(&self) -> (Action, f32) {
+        let best = |m: &[f32]| {
+            m.iter().enumerate().fold((0, f32::NEG_INFINITY), |b, (i, &q)| if q > b.1 { (i, q) } else { b })
+        };
+        let (pi, pq) = best(&self.pick);
+        let (qi, qq) = best(&self.place);
+        let (primitive, i, q) = if pq >= qq { (Primitive::Pick, pi, pq) } else { (Primitive::Place, qi, qq) };
+        let w = self.resolution.width as usize;
+        (Action { primitive, u: (i % w) as u32, v: (i / w) as u32 }, q)
+    }
+
+    /// The Q value of `action`.
+    pub fn q(&self, action: Action) -> f32 {
+        let i = self.resolution.index(action.u, action.v);
+        match action.primitive {
+            Primitive::Pick => self.pick[i],
+            Primitive::Place => self.place[i],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn output_shapes_per_preset_and_input() {
+        let device = Device::flex();
+        for (preset, res) in [(NetPreset::Cpu, Resolution::SMALL), (NetPreset::Cpu, Resolution::HALF)] {
+            for channels in [3, 4, 10, 26] {
+                let net = PickPlaceNet::new(&preset.fcn(channels), &device);
+                let (h, w) = (res.height as usize, res.width as usize);
+                let (pick, place) = net.forward(Tensor::<4>::zeros([2, channels, h, w], &device));
+                assert_eq!(pick.dims(), [2, h, w]);
+                assert_eq!(place.dims(), [2, h, w]);
+            }
+        }
+    }
+
+    #[test]
+    fn paper_preset_is_resnet43_at_320x160() {
+        let device = Device::flex();
+        let config = NetPreset::Paper.fcn(10);
+        let fcn = config.init(&device);
+        let res = NetPreset::Paper.resolution();
+        let out = fcn.forward(Tensor::<4>::zeros([1, 10, res.height as usize, res.width as usize], &device));
+        assert_eq!(out.dims(), [1, 160, 320]);
+        // The peer's layer table (torch_fcn_step.py --print-arch): 57 convs,
+        // 23185.82 MMACs per image for base 64, 2 blocks, 10 channels, and
+        // 31.33 MMACs for the CPU preset at 64×32 with 6 channels.
+        assert_eq!((config.macs(160, 320) as f64 / 1e4).round() / 100.0, 23185.82);
+        assert_eq!((NetPreset::Cpu.fcn(6).macs(32, 64) as f64 / 1e4).round() / 100.0, 31.33);
+    }
+
+    #[test]
+    fn greedy_takes_the_highest_q_of_either_heatmap() {
+        let res = Resolution::new(16, 8).expect("2:1");
+        let mut h = Heatmaps { resolution: res, pick: vec![0.0; 128], place: vec![0.0; 128] };
+        h.place[res.index(5, 3)] = 0.3;
+        h.pick[res.index(1, 1)] = 0.2;
+        assert_eq!(h.greedy(), (Action::place(5, 3), 0.3));
+        h.pick[res.index(2, 7)] = 0.3;
+        assert_eq!(h.greedy(), (Action::pick(2, 7), 0.3), "ties go to pick");
+        assert_eq!(h.q(Action::pick(1, 1)), 0.2);
+    }
+}

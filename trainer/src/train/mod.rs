@@ -1,0 +1,3 @@
+//! Training DQN, DQN(AS), DQN(RS) and DQRM.
+
+pub mod step;

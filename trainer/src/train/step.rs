@@ -1,0 +1,192 @@
+//! One batch update of the paper's DQN: Huber loss on the chosen pixel's Q
+//! against `r + γ·max(pick, place heatmaps of s')`, 0 beyond a goal; Adam.
+
+use burn::nn::loss::{HuberLossConfig, Reduction};
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use dqrm_shared::env::Primitive;
+use dqrm_shared::net::PickPlaceNet;
+
+/// A batch, already encoded: inputs are `[B, C, H, W]` row-major floats.
+pub struct Batch {
+    pub states: Vec<f32>,
+    pub next_states: Vec<f32>,
+    pub primitives: Vec<Primitive>,
+    /// Row-major pixel index of each chosen action.
+    pub pixels: Vec<usize>,
+    pub rewards: Vec<f32>,
+    pub dones: Vec<bool>,
+    /// `[C, H, W]`.
+    pub shape: [usize; 3],
+}
+
+impl Batch {
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+}
+
+/// `y_i = r_i + γ·(1 − done_i)·max_next_i`: the TD targets.
+pub fn td_targets(rewards: &[f32], dones: &[bool], max_next: &[f32], gamma: f32) -> Vec<f32> {
+    rewards.iter().zip(dones).zip(max_next).map(|((&r, &d), &m)| if d { r } else { r + gamma * m }).collect()
+}
+
+/// What one update measured.
+#[derive(Clone, Copy, Debug)]
+pub struct StepStats {
+    pub loss: f32,
+    pub mean_q: f32,
+    pub mean_target: f32,
+}
+
+/// Settings of the update.
+#[derive(Clone, Copy, Debug)]
+pub struct StepConfig {
+    pub gamma: f32,
+    pub lr: f64,
+    pub huber_delta: f32,
+}
+
+/// The max over both heatmaps of each next state, without gradients, from
+/// `target` (the online network when there is no target network).
+pub fn max_next_q(target: &PickPlaceNet, batch: &Batch, device: &Device) -> Vec<f32> {
+    let next = input_tensor(&batch.next_states, batch.len(), batch.shape, device);
+    let (pick, place) = target.forward(next);
+    let b = batch.len();
+    let flat = Tensor::cat(vec![pick.reshape([b as i32, -1]), place.reshape([b as i32, -1])], 1);
+    flat.max_dim(1).into_data().try_into_vec::<f32>().expect("f32 Q values")
+}
+
+/// One Adam step on `net` (on an autodiff device); returns the updated
+/// network and the loss.
+pub fn train_step(
+    net: PickPlaceNet,
+    target: Option<&PickPlaceNet>,
+    optimizer: &mut ModuleOptimizer,
+    batch: &Batch,
+    config: StepConfig,
+) -> (PickPlaceNet, StepStats) {
+    let device = net.pick.devices()[0].clone();
+    // Targets, no gradients.
+    let max_next = match target {
+        Some(t) => max_next_q(t, batch, &device.clone().without_autodiff()),
+        None => max_next_q(&net.valid(), batch, &device.clone().without_autodiff()),
+    };
+    let targets = td_targets(&batch.rewards, &batch.dones, &max_next, config.gamma);
+
+    // Q of the chosen pixel, each sample through the network of its primitive.
+    let mut q_parts = vec![];
+    let mut y = vec![];
+    for (primitive, fcn) in [(Primitive::Pick, &net.pick), (Primitive::Place, &net.place)] {
+        let idx: Vec<usize> = (0..batch.len()).filter(|&i| batch.primitives[i] == primitive).collect();
+        if idx.is_empty() {
+            continue;
+        }
+        let per = batch.shape.iter().product::<usize>();
+        let states: Vec<f32> = idx.iter().flat_map(|&i| batch.states[i * per..(i + 1) * per].iter().copied()).collect();
+        let x = input_tensor(&states, idx.len(), batch.shape, &device);
+        let q_map = fcn.forward(x).reshape([idx.len() as i32, -1]);
+        let pixels: Vec<usize> = idx.iter().map(|&i| batch.pixels[i]).collect();
+        q_parts.push(chosen_q(q_map, &pixels));
+        y.extend(idx.iter().map(|&i| targets[i]));
+    }
+    let q = Tensor::cat(q_parts, 0);
+    let y = Tensor::<1>::from_data(TensorData::new(y.clone(), [y.len()]), &device);
+    let loss = huber(q.clone(), y.clone(), config.huber_delta);
+    let stats = StepStats {
+        loss: loss.clone().into_scalar::<f32>(),
+        mean_q: q.clone().mean().into_scalar::<f32>(),
+        mean_target: y.mean().into_scalar::<f32>(),
+    };
+    let grads = GradientsParams::from_grads(loss.backward(), &net);
+    (optimizer.step(config.lr, net, grads), stats)
+}
+
+/// The Q of the chosen pixel of each row of `q_map` (`[n, H·W]` → `[n]`):
+/// the only values the loss sees.
+pub fn chosen_q(q_map: Tensor<2>, pixels: &[usize]) -> Tensor<1> {
+    let device = q_map.device();
+    let idx: Vec<i64> = pixels.iter().map(|&p| p as i64).collect();
+    let idx = Tensor::<2, Int>::from_data(TensorData::new(idx, [pixels.len(), 1]), &device);
+    q_map.gather(1, idx).reshape([pixels.len()])
+}
+
+/// Mean Huber loss.
+pub fn huber(q: Tensor<1>, y: Tensor<1>, delta: f32) -> Tensor<1> {
+    HuberLossConfig::new(delta).init().forward(q, y, Reduction::Mean)
+}
+
+/// `[n, C, H, W]` from row-major floats.
+pub fn input_tensor(data: &[f32], n: usize, [c, h, w]: [usize; 3], device: &Device) -> Tensor<4> {
+    Tensor::<4>::from_data(TensorData::new(data.to_vec(), [n, c, h, w]), device)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The naive reference: the Bellman target written out case by case.
+    fn naive_target(r: f32, done: bool, next_q: &[f32], gamma: f32) -> f32 {
+        if done {
+            return r;
+        }
+        let mut best = f32::NEG_INFINITY;
+        for &q in next_q {
+            if q > best {
+                best = q;
+            }
+        }
+        r + gamma * best
+    }
+
+    #[test]
+    fn the_loss_touches_only_the_chosen_pixels() {
+        let device = Device::flex().autodiff();
+        let values: Vec<f32> = (0..3 * 12).map(|i| i as f32 / 36.0).collect();
+        let q_map = Tensor::<2>::from_data(TensorData::new(values, [3, 12]), &device).require_grad();
+        let pixels = [4, 0, 11];
+        let y = Tensor::<1>::from_data(TensorData::new(vec![1.0f32, -1.0, 0.5], [3]), &device);
+        let loss = huber(chosen_q(q_map.clone(), &pixels), y, 1.0);
+        let grads = loss.backward();
+        let g = q_map.grad(&grads).expect("q_map requires grad").into_data().try_into_vec::<f32>().expect("f32");
+        for row in 0..3 {
+            for col in 0..12 {
+                let v = g[row * 12 + col];
+                assert_eq!(v != 0.0, col == pixels[row], "row {row} col {col}: grad {v}");
+            }
+        }
+    }
+
+    #[test]
+    fn td_targets_match_the_naive_reference() {
+        let device = Device::flex();
+        let net = PickPlaceNet::new(&dqrm_shared::net::FcnConfig::new(4).with_base(4), &device);
+        let shape = [4, 8, 16];
+        let n = 5;
+        let per: usize = shape.iter().product();
+        let next_states: Vec<f32> = (0..n * per).map(|i| ((i * 7919) % 113) as f32 / 113.0).collect();
+        let batch = Batch {
+            states: next_states.clone(),
+            next_states: next_states.clone(),
+            primitives: vec![Primitive::Pick; n],
+            pixels: vec![0; n],
+            rewards: vec![0.5, -0.1, 0.0, 0.2, -0.3],
+            dones: vec![true, false, false, true, false],
+            shape,
+        };
+        let max_next = max_next_q(&net, &batch, &device);
+        let targets = td_targets(&batch.rewards, &batch.dones, &max_next, 0.7);
+        for i in 0..n {
+            let x = input_tensor(&next_states[i * per..(i + 1) * per], 1, shape, &device);
+            let (p, q) = net.forward(x);
+            let mut all = p.into_data().try_into_vec::<f32>().expect("f32");
+            all.extend(q.into_data().try_into_vec::<f32>().expect("f32"));
+            let expected = naive_target(batch.rewards[i], batch.dones[i], &all, 0.7);
+            assert!((targets[i] - expected).abs() < 1e-5, "sample {i}: {} vs {expected}", targets[i]);
+        }
+    }
+}
