@@ -4,7 +4,17 @@
 import { readFileSync } from "node:fs";
 
 const [wasmPath, n, tasks] = process.argv.slice(2);
-const { instance } = await WebAssembly.instantiate(readFileSync(wasmPath), {});
+// The library links wasm-bindgen glue (burn's getrandom seeds come from JS
+// in the browser); the world never calls it, so every import is a stub that
+// fails loudly if it ever is.
+const module = await WebAssembly.compile(readFileSync(wasmPath));
+const imports = {};
+for (const { module: m, name, kind } of WebAssembly.Module.imports(module)) {
+  if (kind !== "function") throw new Error(`unexpected ${kind} import ${m}.${name}`);
+  imports[m] ??= {};
+  imports[m][name] = () => { throw new Error(`wasm called the host import ${m}.${name}`); };
+}
+const instance = await WebAssembly.instantiate(module, imports);
 const hash = instance.exports.dqrm_episode_hash;
 const out = [];
 for (let task = 0; task < Number(tasks); task++) {

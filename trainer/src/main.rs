@@ -25,6 +25,12 @@ enum Command {
     Render(cmd::render::Args),
     /// Replay an episode file and check it reproduces every step exactly.
     Replay(cmd::replay::Args),
+    /// Train a DQN / DQN(AS) / DQN(RS) / DQRM agent headless.
+    Train(Box<cmd::train::Args>),
+    /// Evaluate a checkpoint greedily on held-out test seeds.
+    Eval(cmd::train::EvalArgs),
+    /// Draw a checkpoint's pick and place Q heatmaps for a scene (PNG).
+    Heatmap(cmd::heatmap::Args),
     /// Build and inspect reward machines.
     Rm(cmd::rm::Args),
     /// Benchmark the world (physics, rendering, episodes).
@@ -36,6 +42,9 @@ fn main() -> anyhow::Result<()> {
         Command::Demos(args) => cmd::demos::run(args),
         Command::Render(args) => cmd::render::run(args),
         Command::Replay(args) => cmd::replay::run(args),
+        Command::Train(args) => cmd::train::run(*args),
+        Command::Eval(args) => cmd::train::eval(args),
+        Command::Heatmap(args) => cmd::heatmap::run(args),
         Command::Rm(args) => cmd::rm::run(args),
         Command::Bench(args) => cmd::bench::run(args),
     }

@@ -95,3 +95,71 @@ fn rm_build_then_show_prints_the_chain() {
     assert!(!out.status.success());
     assert!(stderr(&out).contains("is not a valid RM file"), "{}", stderr(&out));
 }
+
+/// A tiny run (not a learning test): the run folder has every file, the
+/// checkpoint loads for `eval`, and `--resume` continues from it.
+#[test]
+fn train_writes_a_complete_run_that_eval_loads_and_resume_continues() {
+    let dir = tmp_dir("train");
+    let runs = dir.to_str().expect("utf-8");
+    let args = [
+        "train",
+        "--task",
+        "stack",
+        "--variant",
+        "dqrm",
+        "--demos",
+        "2",
+        "--base",
+        "4",
+        "--batch-size",
+        "8",
+        "--batch-steps",
+        "3",
+        "--eval-every",
+        "2",
+        "--eval-episodes",
+        "2",
+        "--checkpoint-every",
+        "2",
+        "--runs-dir",
+        runs,
+    ];
+    let out = trainer(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let run = std::fs::read_dir(&dir).expect("runs dir").next().expect("one run").expect("entry").path();
+    assert!(run.file_name().expect("name").to_string_lossy().starts_with("stack__dqrm__0__"));
+    for f in ["config.json", "rm.json", "metrics.jsonl", "latest", "success_vs_episodes.svg", "td_loss.svg"] {
+        assert!(run.join(f).is_file(), "{f} missing");
+    }
+    let latest = std::fs::read_to_string(run.join("latest")).expect("latest");
+    assert_eq!(latest, "step-3");
+    for f in ["checkpoint.json", "model.bpk", "optimizer.bpk", "config.json"] {
+        assert!(run.join("checkpoints/step-3").join(f).is_file(), "{f} missing");
+    }
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
+    assert_eq!(metrics.lines().filter(|l| l.contains("losses/td")).count(), 3);
+    assert!(metrics.lines().all(|l| serde_json::from_str::<serde_json::Value>(l).is_ok()));
+
+    let out = trainer(&["eval", "--checkpoint", run.to_str().expect("utf-8"), "--episodes", "2"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let result: serde_json::Value = serde_json::from_slice(&out.stdout).expect("eval prints JSON");
+    assert_eq!(result["episodes"], 2);
+
+    // Resume with a bigger budget: continues at step 3, ends at 5.
+    let config_path = run.join("config.json");
+    let config = std::fs::read_to_string(&config_path).expect("config");
+    std::fs::write(&config_path, config.replace("\"batch_steps\": 3", "\"batch_steps\": 5")).expect("write");
+    let out = trainer(&["train", "--resume", run.to_str().expect("utf-8")]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("resuming at batch step 3"), "{}", stderr(&out));
+    assert_eq!(std::fs::read_to_string(run.join("latest")).expect("latest"), "step-5");
+
+    // A corrupt checkpoint is a clear error, not a panic.
+    let weights = run.join("checkpoints/step-5/model.bpk");
+    let bytes = std::fs::read(&weights).expect("weights");
+    std::fs::write(&weights, &bytes[..bytes.len() / 2]).expect("truncate");
+    let out = trainer(&["eval", "--checkpoint", run.to_str().expect("utf-8")]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("weights are corrupt"), "{}", stderr(&out));
+}

@@ -36,6 +36,12 @@ pub struct CheckpointMeta {
     pub net: FcnConfig,
     pub batch_steps: u64,
     pub episodes: u64,
+    #[serde(default)]
+    pub env_steps: u64,
+    /// The reward machine the network was trained with, relative to the
+    /// run folder (the agent needs it to know its RM state).
+    #[serde(default)]
+    pub rm_file: Option<String>,
     /// Size and FNV-1a hash of the weights file, to catch corruption.
     pub weights_len: u64,
     pub weights_hash: String,
@@ -85,6 +91,8 @@ pub fn save(
         net: net_config,
         batch_steps,
         episodes,
+        env_steps: 0,
+        rm_file: None,
         weights_len: bytes.len() as u64,
         weights_hash: weights_hash(&bytes),
     };

@@ -4,7 +4,7 @@
 //! `../shared/peers/torch_fcn_step.py` layer for layer.
 
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::PaddingConfig2d;
+use burn::nn::{Initializer, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 use burn::tensor::module::interpolate;
@@ -37,17 +37,11 @@ pub struct Block {
 
 impl Block {
     fn new(cin: usize, mid: usize, cout: usize, stride: usize, project: bool, relu_out: bool, device: &Device) -> Self {
-        let conv = |i: usize, o: usize, k: usize, s: usize| {
-            Conv2dConfig::new([i, o], [k, k])
-                .with_stride([s, s])
-                .with_padding(PaddingConfig2d::Explicit(k / 2, k / 2, k / 2, k / 2))
-                .init(device)
-        };
         Self {
-            c1: conv(cin, mid, 1, stride),
-            c2: conv(mid, mid, 3, 1),
-            c3: conv(mid, cout, 1, 1),
-            shortcut: project.then(|| conv(cin, cout, 1, stride)),
+            c1: conv(cin, mid, 1, stride, RELU_GAIN, device),
+            c2: conv(mid, mid, 3, 1, RELU_GAIN, device),
+            c3: conv(mid, cout, 1, 1, BRANCH_GAIN, device),
+            shortcut: project.then(|| conv(cin, cout, 1, stride, BRANCH_GAIN, device)),
             relu_out,
         }
     }
@@ -65,6 +59,24 @@ impl Block {
             out
         }
     }
+}
+
+/// He initialisation for convolutions followed by a ReLU: keeps the signal's
+/// variance through depth. (burn's and PyTorch's default, gain 1/√3, shrinks
+/// it by about 3× a layer: through this network's ~25 layers the input is
+/// lost and the heatmaps come out flat, which no amount of training fixes.)
+const RELU_GAIN: f64 = std::f64::consts::SQRT_2;
+/// The two paths that a block adds (branch and shortcut) each at half the
+/// variance, so a block preserves it.
+const BRANCH_GAIN: f64 = std::f64::consts::FRAC_1_SQRT_2;
+
+fn conv(cin: usize, cout: usize, k: usize, stride: usize, gain: f64, device: &Device) -> Conv2d {
+    Conv2dConfig::new([cin, cout], [k, k])
+        .with_stride([stride, stride])
+        .with_padding(PaddingConfig2d::Explicit(k / 2, k / 2, k / 2, k / 2))
+        .with_initializer(Initializer::KaimingNormal { gain, fan_out_only: false })
+        .with_bias(true)
+        .init(device)
 }
 
 fn stage(
@@ -97,9 +109,7 @@ pub struct Fcn {
 impl FcnConfig {
     pub fn init(&self, device: &Device) -> Fcn {
         let (c, n) = (self.base, self.blocks);
-        let stem = Conv2dConfig::new([self.in_channels, c], [3, 3])
-            .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
-            .init(device);
+        let stem = conv(self.in_channels, c, 3, 1, RELU_GAIN, device);
         let mut encoder = stage(c, c, 1, n, None, true, device);
         encoder.extend(stage(c, 2 * c, 2, n, None, true, device));
         encoder.extend(stage(2 * c, 4 * c, 2, n, None, true, device));
@@ -160,8 +170,7 @@ impl Fcn {
 /// Bilinear ×2, half-pixel mapping (PyTorch's `align_corners=False`).
 fn upsample2(x: Tensor<4>) -> Tensor<4> {
     let [_, _, h, w] = x.dims();
-    let options = InterpolateOptions::new(InterpolateMode::Bilinear)
-        .with_align_corners(false)
-        .with_output_size([2 * h, 2 * w]);
+    let options =
+        InterpolateOptions::new(InterpolateMode::Bilinear).with_align_corners(false).with_output_size([2 * h, 2 * w]);
     interpolate(x, options)
 }

@@ -38,11 +38,17 @@ impl InputSpec {
     /// `rm_states` values (see `RewardScheme::one_hot`).
     pub fn encode(&self, frame: &Frame, held: Option<BlockColour>, rm_one_hot: &[f32], out: &mut Vec<f32>) {
         assert_eq!(frame.resolution, self.resolution, "frame resolution should match the network's");
-        assert_eq!(rm_one_hot.len(), self.rm_states, "one-hot length should match the RM");
+        self.encode_rgb(&frame.rgb, held, rm_one_hot, out);
+    }
+
+    /// [`InputSpec::encode`] from the frame's RGB bytes alone.
+    pub fn encode_rgb(&self, rgb: &[u8], held: Option<BlockColour>, rm_one_hot: &[f32], out: &mut Vec<f32>) {
         let n = self.resolution.pixels();
+        assert_eq!(rgb.len(), 3 * n, "RGB size should match the network's resolution");
+        assert_eq!(rm_one_hot.len(), self.rm_states, "one-hot length should match the RM");
         out.reserve(self.len());
         for c in 0..3 {
-            out.extend(frame.rgb[c..].iter().step_by(3).take(n).map(|&b| f32::from(b) / 255.0));
+            out.extend(rgb[c..].iter().step_by(3).map(|&b| f32::from(b) / 255.0));
         }
         if self.held_channel {
             out.extend(std::iter::repeat_n(held_value(held), n));

@@ -103,12 +103,18 @@ impl Heatmaps {
     /// heatmap holds the highest Q), and its Q. Ties go to pick, then to the
     /// lowest pixel index.
     pub fn greedy(&self) -> (Action, f32) {
+        self.greedy_among(true, true)
+    }
+
+    /// [`Heatmaps::greedy`] over the allowed primitives only (at least one).
+    pub fn greedy_among(&self, allow_pick: bool, allow_place: bool) -> (Action, f32) {
         let best = |m: &[f32]| {
             m.iter().enumerate().fold((0, f32::NEG_INFINITY), |b, (i, &q)| if q > b.1 { (i, q) } else { b })
         };
         let (pi, pq) = best(&self.pick);
         let (qi, qq) = best(&self.place);
-        let (primitive, i, q) = if pq >= qq { (Primitive::Pick, pi, pq) } else { (Primitive::Place, qi, qq) };
+        let pick_wins = allow_pick && (pq >= qq || !allow_place);
+        let (primitive, i, q) = if pick_wins { (Primitive::Pick, pi, pq) } else { (Primitive::Place, qi, qq) };
         let w = self.resolution.width as usize;
         (Action { primitive, u: (i % w) as u32, v: (i / w) as u32 }, q)
     }

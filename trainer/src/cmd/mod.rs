@@ -3,9 +3,11 @@
 pub mod bench;
 pub mod bench_net;
 pub mod demos;
+pub mod heatmap;
 pub mod render;
 pub mod replay;
 pub mod rm;
+pub mod train;
 
 use dqrm_shared::task::OracleOrder;
 

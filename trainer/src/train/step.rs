@@ -21,12 +21,9 @@ pub struct Batch {
 }
 
 impl Batch {
+    /// Number of samples.
     pub fn len(&self) -> usize {
         self.rewards.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.rewards.is_empty()
     }
 }
 

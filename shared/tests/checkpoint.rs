@@ -1,0 +1,66 @@
+//! Checkpoints: saved and loaded networks give bit-identical heatmaps;
+//! corrupt or mismatched files give clear errors.
+
+use burn::prelude::*;
+use dqrm_shared::camera::Resolution;
+use dqrm_shared::env::{Env, EnvConfig};
+use dqrm_shared::net::checkpoint::{self, CheckpointError, CheckpointMeta};
+use dqrm_shared::net::{FcnConfig, InputSpec, PickPlaceNet};
+use dqrm_shared::rm::RewardScheme;
+use dqrm_shared::task::TaskKind;
+
+fn setup() -> (PickPlaceNet, InputSpec, FcnConfig, Device) {
+    let device = Device::flex();
+    device.seed(7);
+    let spec = InputSpec { resolution: Resolution::SMALL, held_channel: false, rm_states: 3 };
+    let config = FcnConfig::new(spec.channels()).with_base(4);
+    (PickPlaceNet::new(&config, &device), spec, config, device)
+}
+
+fn input(spec: &InputSpec) -> Vec<f32> {
+    let env = Env::new(EnvConfig::paper(TaskKind::Stack).with_resolution(spec.resolution), 3);
+    let mut x = vec![];
+    spec.encode(env.frame(), None, &[0.0, 1.0, 0.0], &mut x);
+    x
+}
+
+#[test]
+fn saved_and_loaded_network_gives_bit_identical_heatmaps() {
+    let (net, spec, config, device) = setup();
+    let before = net.heatmaps(&spec, input(&spec), &device);
+    let (meta, bytes) = checkpoint::save(&net, TaskKind::Stack, RewardScheme::Dqrm, spec, config, 12, 3);
+    let meta = CheckpointMeta::from_json(&meta.to_json()).expect("own description parses");
+    let loaded = meta.load(&bytes, &device).expect("own weights load");
+    let after = loaded.heatmaps(&spec, input(&spec), &device);
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&before.pick), bits(&after.pick));
+    assert_eq!(bits(&before.place), bits(&after.place));
+    assert_eq!((meta.batch_steps, meta.episodes), (12, 3));
+}
+
+#[test]
+fn corrupt_or_mismatched_checkpoints_are_clear_errors() {
+    let (net, spec, config, device) = setup();
+    let (meta, bytes) = checkpoint::save(&net, TaskKind::Stack, RewardScheme::Dqrm, spec, config.clone(), 1, 1);
+    // Truncated weights.
+    let err = meta.load(&bytes[..bytes.len() / 2], &device).expect_err("truncated");
+    assert!(matches!(err, CheckpointError::Corrupt(_)), "{err}");
+    // One flipped byte.
+    let mut flipped = bytes.clone();
+    flipped[bytes.len() / 3] ^= 0x40;
+    assert!(matches!(meta.load(&flipped, &device), Err(CheckpointError::Corrupt(_))));
+    // Weights of another architecture under a matching description.
+    let other = PickPlaceNet::new(&FcnConfig::new(spec.channels()).with_base(8), &device);
+    let (other_meta, other_bytes) = checkpoint::save(&other, TaskKind::Stack, RewardScheme::Dqrm, spec, config, 1, 1);
+    let lying =
+        CheckpointMeta { weights_len: other_meta.weights_len, weights_hash: other_meta.weights_hash, ..meta.clone() };
+    let err = lying.load(&other_bytes, &device).expect_err("shapes differ");
+    assert!(matches!(err, CheckpointError::Incompatible(_)), "{err}");
+    // Descriptions.
+    let json = meta.to_json();
+    assert!(matches!(CheckpointMeta::from_json(&json[..json.len() / 2]), Err(CheckpointError::Parse(_))));
+    let newer = json.replace("\"version\": 1", "\"version\": 2");
+    assert!(matches!(CheckpointMeta::from_json(&newer), Err(CheckpointError::Version(2))));
+    let channels = json.replace("\"rm_states\": 3", "\"rm_states\": 5");
+    assert!(matches!(CheckpointMeta::from_json(&channels), Err(CheckpointError::Channels { expected: 8, found: 6 })));
+}

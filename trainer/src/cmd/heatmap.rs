@@ -1,0 +1,73 @@
+//! `trainer heatmap`: the observation and both Q heatmaps of a checkpoint
+//! for one scene, side by side as a PNG (the paper's Figure 2 panels).
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use dqrm_shared::env::{Action, Env, EnvConfig};
+use dqrm_shared::seeds::test_seed;
+
+use crate::image::{encode_rgb, heat_rgb};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A checkpoint folder or a run folder (its latest checkpoint).
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Test seed index of the scene.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Greedy steps to take before drawing.
+    #[arg(long, default_value_t = 0)]
+    steps: u32,
+    /// Output PNG.
+    #[arg(long)]
+    out: PathBuf,
+    /// Enlarge each pixel to a square of this side.
+    #[arg(long, default_value_t = 4)]
+    scale: usize,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let (dir, root) = super::train::checkpoint_dirs(&args.checkpoint)?;
+    let agent = super::train::load_agent(&dir, &root, "flex")?;
+    let mut env =
+        Env::new(EnvConfig::paper(agent.rm.task).with_resolution(agent.spec.resolution), test_seed(args.seed));
+    for _ in 0..args.steps {
+        if env.is_done() {
+            break;
+        }
+        let (a, _): (Action, f32) = agent.greedy(&env);
+        env.step(a)?;
+    }
+    let h = agent.heatmaps(&env);
+    let (best, q) = h.greedy();
+    let res = h.resolution;
+    let (w, ht) = (res.width as usize, res.height as usize);
+    let (lo, hi) = h.pick.iter().chain(&h.place).fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+    // Each map on its own range, so that its structure shows; the printed
+    // ranges say how they compare.
+    let range = |m: &[f32]| m.iter().fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+    let ((pl, ph), (ql, qh)) = (range(&h.pick), range(&h.place));
+    let panels = [env.frame().rgb.clone(), heat_rgb(&h.pick, pl, ph), heat_rgb(&h.place, ql, qh)];
+    let gap = 4;
+    let total_w = 3 * w + 2 * gap;
+    let mut img = vec![255u8; total_w * ht * 3];
+    for (p, panel) in panels.iter().enumerate() {
+        for y in 0..ht {
+            let dst = (y * total_w + p * (w + gap)) * 3;
+            img[dst..dst + 3 * w].copy_from_slice(&panel[y * w * 3..(y + 1) * w * 3]);
+        }
+    }
+    let k = args.scale.max(1);
+    let big: Vec<u8> = (0..ht * k)
+        .flat_map(|y| (0..total_w * k).map(move |x| (y / k) * total_w + x / k))
+        .flat_map(|i| img[3 * i..3 * i + 3].to_vec())
+        .collect();
+    crate::files::write_atomic(&args.out, &encode_rgb((total_w * k) as u32, (ht * k) as u32, &big)?)?;
+    println!(
+        "greedy {best:?} q {q:.4}; pick Q [{pl:.4}, {ph:.4}], place Q [{ql:.4}, {qh:.4}] (overall [{lo:.4}, {hi:.4}]); wrote {}",
+        args.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,117 @@
+//! `trainer train` and `trainer eval`.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use dqrm_shared::env::EnvConfig;
+use dqrm_shared::rm::RewardMachine;
+
+use crate::train::agent::Agent;
+use crate::train::config::TrainConfig;
+use crate::train::eval::evaluate;
+use crate::train::run::{select_device, train};
+use crate::train::rundir::{read_checkpoint, RunDir, RM_FILE};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Continue the run in this folder from its latest checkpoint (its
+    /// config.json gives every setting; other options are ignored).
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Folder under which new runs are created.
+    #[arg(long, default_value = "runs")]
+    runs_dir: PathBuf,
+    #[command(flatten)]
+    config: Option<TrainConfig>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let (config, run_dir, resume) = match (&args.resume, args.config) {
+        (Some(path), _) => {
+            let run = RunDir::open(path)?;
+            (run.read_config()?, run, true)
+        }
+        (None, Some(config)) => {
+            let run = RunDir::create(&args.runs_dir, &config)?;
+            (config, run, false)
+        }
+        (None, None) => bail!("give --task (and other options) for a new run, or --resume RUN"),
+    };
+    eprintln!("run: {}", run_dir.root.display());
+    eprintln!("config: {}", serde_json::to_string_pretty(&config)?);
+    let summary = train(&config, &run_dir, resume)?;
+    let e = &summary.final_eval;
+    println!(
+        "{} {}: greedy success {:.0}% on {} test seeds (mean return {:.3}) after {} batch steps, {} episodes, {:.0} s -> {}",
+        config.task,
+        config.variant.label(),
+        100.0 * e.success_rate,
+        e.episodes,
+        e.mean_return,
+        summary.progress.batch_steps,
+        summary.progress.episodes,
+        summary.wall_s,
+        run_dir.root.display()
+    );
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    /// A checkpoint folder (runs/<run>/checkpoints/step-<n>) or a run folder
+    /// (its latest checkpoint).
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Greedy episodes on held-out test seeds.
+    #[arg(long, default_value_t = 20)]
+    episodes: u64,
+    /// Write the episodes here (JSON Lines).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Device: flex or wgpu.
+    #[arg(long, default_value = "flex")]
+    device: String,
+}
+
+/// The checkpoint folder and its run folder, from either.
+pub fn checkpoint_dirs(path: &std::path::Path) -> Result<(PathBuf, PathBuf)> {
+    if path.join("latest").is_file() {
+        let run = RunDir::open(path)?;
+        let dir = run.latest()?.context("the run has no checkpoint yet")?;
+        Ok((dir, path.to_path_buf()))
+    } else {
+        let root = path.parent().and_then(|p| p.parent()).map(PathBuf::from).unwrap_or_default();
+        Ok((path.to_path_buf(), root))
+    }
+}
+
+pub fn eval(args: EvalArgs) -> Result<()> {
+    let (dir, run_root) = checkpoint_dirs(&args.checkpoint)?;
+    let agent = load_agent(&dir, &run_root, &args.device)?;
+    let env_config = EnvConfig::paper(agent.rm.task).with_resolution(agent.spec.resolution);
+    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let (result, episodes) = evaluate(&agent, env_config, args.episodes, &name);
+    if let Some(out) = &args.out {
+        crate::files::write_atomic(out, dqrm_shared::episode::to_jsonl(&episodes).as_bytes())?;
+    }
+    println!("{}", serde_json::to_string(&result)?);
+    Ok(())
+}
+
+/// An agent from a checkpoint folder and the RM of its run (or of the
+/// checkpoint folder itself, as in `static/`).
+pub fn load_agent(dir: &std::path::Path, run_root: &std::path::Path, device: &str) -> Result<Agent> {
+    let (meta, weights) = read_checkpoint(dir)?;
+    let device = select_device(device)?;
+    let net = meta.load(&weights, &device).with_context(|| format!("loading {}", dir.display()))?;
+    let rm_path = [dir.join(RM_FILE), run_root.join(RM_FILE)]
+        .into_iter()
+        .find(|p| p.is_file())
+        .with_context(|| format!("no {RM_FILE} beside {} or in its run", dir.display()))?;
+    let rm_text = std::fs::read_to_string(&rm_path)?;
+    let rm = RewardMachine::from_json(&rm_text).with_context(|| format!("{} is not a valid RM", rm_path.display()))?;
+    if meta.input.rm_states != 0 && meta.input.rm_states != rm.len() {
+        bail!("the checkpoint expects {} RM states but {} has {}", meta.input.rm_states, rm_path.display(), rm.len());
+    }
+    Ok(Agent { net, spec: meta.input, rm, scheme: meta.scheme, mask_invalid: false, device })
+}

@@ -1,0 +1,148 @@
+//! Every hyper-parameter of a training run: one documented, defaulted field
+//! each, printed at the start of a run and saved with it (`config.json`).
+
+use std::path::PathBuf;
+
+use dqrm_shared::camera::Resolution;
+use dqrm_shared::env::PAPER_HORIZON;
+use dqrm_shared::net::NetPreset;
+use dqrm_shared::rm::{RewardScheme, PAPER_GAMMA};
+use dqrm_shared::task::{OracleOrder, TaskKind};
+use serde::{Deserialize, Serialize};
+
+/// A training run's configuration. Where the paper is silent the choice is
+/// stated on the field.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Task: stack or kitting.
+    #[arg(long)]
+    pub task: TaskKind,
+    /// Agent: dqn, dqn-as, dqn-rs or dqrm (the paper's four).
+    #[arg(long, default_value = "dqrm")]
+    pub variant: RewardScheme,
+    /// Seed of everything: network init, exploration, scenes.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Oracle demonstrations to generate (ignored with --demos-from).
+    #[arg(long, default_value_t = 10)]
+    pub demos: usize,
+    /// Demonstration files (JSON Lines) to use instead of the oracle's; they
+    /// must be at the training resolution. The RM is built from them too.
+    #[arg(long, num_args = 1..)]
+    #[serde(default)]
+    pub demos_from: Vec<PathBuf>,
+    /// Block order of the oracle's demonstrations (the paper: fixed).
+    #[arg(long, default_value = "fixed", value_parser = crate::cmd::parse_order)]
+    pub demo_order: OracleOrder,
+    /// Network preset: cpu (base 16, 1 block, 64×32) or paper (ResNet43_8s, 320×160).
+    #[arg(long, default_value = "cpu")]
+    pub preset: NetPreset,
+    /// Base width of the networks (default: the preset's).
+    #[arg(long)]
+    #[serde(default)]
+    pub base: Option<usize>,
+    /// Residual blocks per stage (default: the preset's).
+    #[arg(long)]
+    #[serde(default)]
+    pub blocks: Option<usize>,
+    /// Camera and network resolution (default: the preset's).
+    #[arg(long)]
+    pub resolution: Option<Resolution>,
+    /// Episode horizon (the paper: 8).
+    #[arg(long, default_value_t = PAPER_HORIZON)]
+    pub horizon: u32,
+    /// ε of ε-greedy exploration (the paper: 0.3). A random action is a
+    /// uniformly drawn primitive at a uniformly drawn pixel.
+    #[arg(long, default_value_t = 0.3)]
+    pub epsilon: f32,
+    /// Discount γ of targets and potentials (the paper: 0.7).
+    #[arg(long, default_value_t = PAPER_GAMMA)]
+    pub gamma: f32,
+    /// Adam learning rate. The paper's 1e-5 is for ResNet43 at 320×160;
+    /// the CPU preset's default was chosen by measurement (docs/RESULTS.md).
+    #[arg(long, default_value_t = 5e-4)]
+    pub lr: f64,
+    /// Batch size (the paper: 64), half from each buffer.
+    #[arg(long, default_value_t = 64)]
+    pub batch_size: usize,
+    /// One batch update every this many exploration steps (the paper: 8).
+    #[arg(long, default_value_t = 8)]
+    pub train_every: u64,
+    /// Capacity of the demonstration buffer (the paper: 1000).
+    #[arg(long, default_value_t = 1000)]
+    pub demo_buffer: usize,
+    /// Capacity of the exploration buffer (the paper: 1000).
+    #[arg(long, default_value_t = 1000)]
+    pub explore_buffer: usize,
+    /// Training budget in batch updates (counted, never wall clock).
+    #[arg(long, default_value_t = 300)]
+    pub batch_steps: u64,
+    /// Evaluate every this many episodes (and at the end).
+    #[arg(long, default_value_t = 25)]
+    pub eval_every: u64,
+    /// Greedy evaluation episodes per data point, on held-out test seeds.
+    #[arg(long, default_value_t = 20)]
+    pub eval_episodes: u64,
+    /// Save a checkpoint every this many episodes (and at the end).
+    #[arg(long, default_value_t = 50)]
+    pub checkpoint_every: u64,
+    /// Copy the online network into a target network every this many batch
+    /// updates; 0 (default; the paper is silent) computes targets with the
+    /// online network.
+    #[arg(long, default_value_t = 0)]
+    pub target_update_every: u64,
+    /// δ of the Huber loss.
+    #[arg(long, default_value_t = 1.0)]
+    pub huber_delta: f32,
+    /// Counterfactual experience: store each transition for every RM state
+    /// (QRM/CRM); off by default, an ablation.
+    #[arg(long, default_value_t = false)]
+    pub counterfactual: bool,
+    /// Mask invalid primitives (pick while holding, place with nothing held)
+    /// in greedy and random actions; off by default, as in the paper.
+    #[arg(long, default_value_t = false)]
+    pub mask_invalid: bool,
+    /// Device: flex (pure-Rust CPU) or wgpu (GPU, needs `--features gpu`).
+    #[arg(long, default_value = "flex")]
+    pub device: String,
+}
+
+impl TrainConfig {
+    pub fn resolution(&self) -> Resolution {
+        self.resolution.unwrap_or(self.preset.resolution())
+    }
+
+    /// The network of each heatmap for `in_channels` inputs.
+    pub fn fcn(&self, in_channels: usize) -> dqrm_shared::net::FcnConfig {
+        let (base, blocks) = self.preset.size();
+        dqrm_shared::net::FcnConfig::new(in_channels)
+            .with_base(self.base.unwrap_or(base))
+            .with_blocks(self.blocks.unwrap_or(blocks))
+    }
+
+    /// The paper gives DQN the held-block channel in kitting only.
+    pub fn held_channel(&self) -> bool {
+        self.task == TaskKind::Kitting
+    }
+
+    /// Checks values a user can get wrong, with what to do instead.
+    pub fn validate(&self) -> Result<(), String> {
+        let check = |ok: bool, msg: &str| if ok { Ok(()) } else { Err(msg.to_string()) };
+        check((0.0..=1.0).contains(&self.epsilon), "--epsilon must be in [0, 1]")?;
+        check(self.gamma > 0.0 && self.gamma <= 1.0, "--gamma must be in (0, 1]")?;
+        check(self.lr > 0.0 && self.lr.is_finite(), "--lr must be positive")?;
+        check(self.batch_size >= 2, "--batch-size must be at least 2")?;
+        check(self.train_every >= 1, "--train-every must be at least 1")?;
+        check(self.demo_buffer >= 1 && self.explore_buffer >= 1, "buffer capacities must be at least 1")?;
+        check(self.eval_every >= 1 && self.eval_episodes >= 1, "--eval-every and --eval-episodes must be at least 1")?;
+        check(self.checkpoint_every >= 1, "--checkpoint-every must be at least 1")?;
+        check(self.demos >= 1 || !self.demos_from.is_empty(), "an RM needs demonstrations: --demos 1 or more")?;
+        let res = self.resolution();
+        check(
+            res.width.is_multiple_of(8) && res.height.is_multiple_of(8),
+            "the network needs a resolution divisible by 8",
+        )?;
+        Ok(())
+    }
+}

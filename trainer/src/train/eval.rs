@@ -1,0 +1,66 @@
+//! Greedy evaluation on held-out test seeds, recorded as episodes.
+
+use dqrm_shared::env::{Env, EnvConfig};
+use dqrm_shared::episode::{Episode, EpisodeStep, Source};
+use dqrm_shared::seeds::test_seed;
+use serde::Serialize;
+
+use super::agent::Agent;
+
+/// One evaluation data point.
+#[derive(Clone, Debug, Serialize)]
+pub struct EvalResult {
+    pub success_rate: f64,
+    /// Mean sum of the variant's rewards.
+    pub mean_return: f64,
+    /// Mean steps of the successful episodes (`None` if none succeeded).
+    pub steps_to_goal: Option<f64>,
+    pub episodes: u64,
+}
+
+/// Runs `n` greedy episodes on test seeds `0..n`; returns the result and
+/// the episodes, each step with its action's Q, reward and RM state.
+pub fn evaluate(agent: &Agent, config: EnvConfig, n: u64, checkpoint: &str) -> (EvalResult, Vec<Episode>) {
+    let mut env = Env::new(config, test_seed(0));
+    let mut episodes = Vec::with_capacity(n as usize);
+    let (mut successes, mut total_return, mut goal_steps) = (0u64, 0.0f64, 0u64);
+    for i in 0..n {
+        env.reset(test_seed(i));
+        let source = Source::Agent { variant: agent.scheme.name().into(), checkpoint: checkpoint.into() };
+        let mut episode = Episode::start(&env, source);
+        let mut u = agent.rm_state(&env);
+        while !env.is_done() {
+            let (action, q) = agent.greedy(&env);
+            let Ok(step) = env.step(action) else { break };
+            let next = agent.rm.state_of(step.features);
+            let reward = agent.scheme.reward(&agent.rm, u, next);
+            total_return += f64::from(reward);
+            let rm_state = match u {
+                dqrm_shared::rm::RmState::Known(i) => Some(i),
+                dqrm_shared::rm::RmState::Unseen => None,
+            };
+            let record = EpisodeStep {
+                action,
+                features: step.features,
+                outcome: step.info.outcome,
+                q_value: Some(q),
+                reward: Some(reward),
+                rm_state,
+            };
+            episode.push(&env, record);
+            u = next;
+        }
+        if episode.success {
+            successes += 1;
+            goal_steps += episode.steps.len() as u64;
+        }
+        episodes.push(episode);
+    }
+    let result = EvalResult {
+        success_rate: successes as f64 / n as f64,
+        mean_return: total_return / n as f64,
+        steps_to_goal: (successes > 0).then(|| goal_steps as f64 / successes as f64),
+        episodes: n,
+    };
+    (result, episodes)
+}
