@@ -15,8 +15,8 @@ use crate::train::rundir::{read_checkpoint, RunDir, RM_FILE};
 #[derive(clap::Args)]
 pub struct Args {
     /// Continue the run in this folder from its latest checkpoint (its
-    /// config.json gives every setting; other options are ignored).
-    #[arg(long)]
+    /// config.json gives every setting, so this option comes alone).
+    #[arg(long, exclusive = true)]
     resume: Option<PathBuf>,
     /// Folder under which new runs are created.
     #[arg(long, default_value = "runs")]
