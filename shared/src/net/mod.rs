@@ -20,8 +20,9 @@ pub use input::InputSpec;
 pub enum NetPreset {
     /// The paper: ResNet43_8s (base 64, 2 blocks per stage) at 320×160, for a GPU.
     Paper,
-    /// The CPU preset, chosen by measurement (docs/BENCHMARKS.md): base 16,
-    /// 1 block per stage at 64×32.
+    /// The CPU preset, chosen by measurement (docs/RESULTS.md): base 8,
+    /// 1 block per stage at 64×32 — the only size that has learned on this
+    /// machine so far.
     Cpu,
 }
 
@@ -37,7 +38,7 @@ impl NetPreset {
     pub fn size(self) -> (usize, usize) {
         match self {
             Self::Paper => (64, 2),
-            Self::Cpu => (16, 1),
+            Self::Cpu => (8, 1),
         }
     }
 
@@ -156,10 +157,13 @@ mod tests {
         let out = fcn.forward(Tensor::<4>::zeros([1, 10, res.height as usize, res.width as usize], &device));
         assert_eq!(out.dims(), [1, 160, 320]);
         // The peer's layer table (torch_fcn_step.py --print-arch): 57 convs,
-        // 23185.82 MMACs per image for base 64, 2 blocks, 10 channels, and
-        // 31.33 MMACs for the CPU preset at 64×32 with 6 channels.
+        // 23185.82 MMACs per image for base 64, 2 blocks, 10 channels;
+        // 31.33 for base 16 and 8.54 for the CPU preset (base 8) at 64×32
+        // with 6 channels.
         assert_eq!((config.macs(160, 320) as f64 / 1e4).round() / 100.0, 23185.82);
-        assert_eq!((NetPreset::Cpu.fcn(6).macs(32, 64) as f64 / 1e4).round() / 100.0, 31.33);
+        let base16 = FcnConfig::new(6).with_base(16).with_blocks(1);
+        assert_eq!((base16.macs(32, 64) as f64 / 1e4).round() / 100.0, 31.33);
+        assert_eq!((NetPreset::Cpu.fcn(6).macs(32, 64) as f64 / 1e4).round() / 100.0, 8.54);
     }
 
     #[test]

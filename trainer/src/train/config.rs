@@ -35,7 +35,7 @@ pub struct TrainConfig {
     /// Block order of the oracle's demonstrations (the paper: fixed).
     #[arg(long, default_value = "fixed", value_parser = crate::cmd::parse_order)]
     pub demo_order: OracleOrder,
-    /// Network preset: cpu (base 16, 1 block, 64×32) or paper (ResNet43_8s, 320×160).
+    /// Network preset: cpu (base 8, 1 block, 64×32) or paper (ResNet43_8s, 320×160).
     #[arg(long, default_value = "cpu")]
     pub preset: NetPreset,
     /// Base width of the networks (default: the preset's).
@@ -61,7 +61,7 @@ pub struct TrainConfig {
     pub gamma: f32,
     /// Adam learning rate. The paper's 1e-5 is for ResNet43 at 320×160;
     /// the CPU preset's default was chosen by measurement (docs/RESULTS.md).
-    #[arg(long, default_value_t = 5e-4)]
+    #[arg(long, default_value_t = 3e-3)]
     pub lr: f64,
     /// Batch size (the paper: 64), half from each buffer.
     #[arg(long, default_value_t = 64)]
