@@ -1,6 +1,6 @@
 //! Replay buffers: fixed capacity, oldest out first, uniform sampling.
 
-use dqrm_shared::env::Action;
+use dqrm_shared::env::{Action, Observation, Step};
 use dqrm_shared::rm::RmState;
 use dqrm_shared::world::BlockColour;
 use rand::Rng;
@@ -21,6 +21,24 @@ pub struct Transition {
     /// The next state ends the episode for good (goal, or a block lost):
     /// its value is 0.
     pub terminal: bool,
+}
+
+impl Transition {
+    /// The transition of `step`, taken with `action` from `obs` in RM state
+    /// `u` into RM state `next`.
+    pub fn of_step(obs: Observation, u: RmState, action: Action, reward: f32, step: Step, next: RmState) -> Self {
+        Self {
+            rgb: obs.frame.rgb,
+            held: obs.held,
+            rm_state: u,
+            action,
+            reward,
+            next_rgb: step.observation.frame.rgb,
+            next_held: step.observation.held,
+            next_rm_state: next,
+            terminal: step.info.goal || step.info.block_lost,
+        }
+    }
 }
 
 /// A ring buffer of transitions.

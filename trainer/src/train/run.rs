@@ -11,7 +11,6 @@ use dqrm_shared::net::{InputSpec, PickPlaceNet};
 use dqrm_shared::rm::shaping::counterfactuals;
 use dqrm_shared::rm::RewardMachine;
 use dqrm_shared::seeds::train_seed;
-use dqrm_shared::world::PhysicsConfig;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
@@ -110,22 +109,12 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
             let obs = env.observation();
             let (action, _) = agent.explore(&env, config.epsilon, &mut rng);
             let step = env.step(action).context("exploration proposes only in-image actions")?;
-            let next = agent.rm.state_of(step.features);
+            let features = step.features;
+            let next = agent.rm.state_of(features);
             let reward = agent.scheme.reward(&agent.rm, u, next);
-            let terminal = step.info.goal || step.info.block_lost;
-            let transition = Transition {
-                rgb: obs.frame.rgb,
-                held: obs.held,
-                rm_state: u,
-                action,
-                reward,
-                next_rgb: step.observation.frame.rgb,
-                next_held: step.observation.held,
-                next_rm_state: next,
-                terminal,
-            };
+            let transition = Transition::of_step(obs, u, action, reward, step, next);
             if config.counterfactual {
-                for e in counterfactuals(&agent.rm, agent.scheme, step.features).into_iter().filter(|e| e.state != u) {
+                for e in counterfactuals(&agent.rm, agent.scheme, features).into_iter().filter(|e| e.state != u) {
                     explore_buffer.push(Transition { rm_state: e.state, reward: e.reward, ..transition.clone() });
                 }
             }
@@ -270,24 +259,15 @@ fn load_demos(config: &TrainConfig, env_config: EnvConfig) -> Result<Vec<Episode
 
 /// The transitions of a demonstration, replayed in the world.
 fn demo_transitions(agent: &Agent, env_config: EnvConfig, demo: &Episode) -> Vec<Transition> {
-    let mut env = Env::new(EnvConfig { physics: PhysicsConfig::default(), ..env_config }, demo.seed);
+    let mut env = Env::new(env_config, demo.seed);
     let mut out = vec![];
     let mut u = agent.rm_state(&env);
     for action in demo.actions() {
         let obs = env.observation();
         let Ok(step) = env.step(action) else { break };
         let next = agent.rm.state_of(step.features);
-        out.push(Transition {
-            rgb: obs.frame.rgb,
-            held: obs.held,
-            rm_state: u,
-            action,
-            reward: agent.scheme.reward(&agent.rm, u, next),
-            next_rgb: step.observation.frame.rgb,
-            next_held: step.observation.held,
-            next_rm_state: next,
-            terminal: step.info.goal || step.info.block_lost,
-        });
+        let reward = agent.scheme.reward(&agent.rm, u, next);
+        out.push(Transition::of_step(obs, u, action, reward, step, next));
         u = next;
     }
     out
