@@ -1,18 +1,7 @@
-//! The one place where rapier's glam-based math meets nalgebra and plain
-//! arrays.
+//! The one place where rapier's glam-based math meets plain arrays (the
+//! arm and camera use nalgebra; they take arrays or scalars from here).
 
-use nalgebra::{Point3, Vector3};
 use rapier3d::math::{Rotation, Vector};
-
-/// rapier vector → nalgebra (f64, for the arm).
-pub fn vector_to_na64(v: Vector) -> Vector3<f64> {
-    Vector3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z))
-}
-
-/// nalgebra point → rapier vector.
-pub fn point_to_rapier(p: Point3<f32>) -> Vector {
-    Vector::new(p.x, p.y, p.z)
-}
 
 /// rapier vector → array.
 pub fn vector_to_array(v: Vector) -> [f32; 3] {

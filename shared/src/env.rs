@@ -178,8 +178,12 @@ impl Env {
     }
 
     pub fn observation(&self) -> Observation {
-        let held = self.world.held().map(|i| self.world.block(i).colour);
-        Observation { frame: self.frame.clone(), held }
+        Observation { frame: self.frame.clone(), held: self.held_colour() }
+    }
+
+    /// The colour of the held block, without copying the frame.
+    pub fn held_colour(&self) -> Option<BlockColour> {
+        self.world.held().map(|i| self.world.block(i).colour)
     }
 
     /// The current frame, without copying.

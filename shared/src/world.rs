@@ -15,7 +15,7 @@ use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::arm::{self, ArmError, Joints, Trajectory};
-use crate::convert::{rotation_axes, rotation_to_array, vector_to_array, vector_to_na64};
+use crate::convert::{rotation_axes, rotation_to_array, vector_to_array};
 use crate::hash::StateHasher;
 use crate::render::RenderBox;
 use crate::scene::*;
@@ -390,11 +390,6 @@ impl World {
     /// A world from [`World::snapshot`] bytes.
     pub fn restore(bytes: &[u8]) -> Result<Self, SnapshotError> {
         bincode::deserialize(bytes).map_err(|e| SnapshotError::Decode(e.to_string()))
-    }
-
-    /// Joints of the tool at `point`, to check reachability.
-    pub fn reach(&self, point: Vector) -> Result<Joints, ArmError> {
-        arm::inverse(vector_to_na64(point), &self.home)
     }
 }
 

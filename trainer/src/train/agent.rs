@@ -35,8 +35,7 @@ impl Agent {
     }
 
     pub fn heatmaps(&self, env: &Env) -> Heatmaps {
-        let held = env.observation().held;
-        let x = self.input(&env.frame().rgb, held, self.rm_state(env));
+        let x = self.input(&env.frame().rgb, env.held_colour(), self.rm_state(env));
         self.net.heatmaps(&self.spec, x, &self.device)
     }
 
