@@ -1,7 +1,9 @@
 //! Checkpoints: saved and loaded networks give bit-identical heatmaps;
 //! corrupt or mismatched files give clear errors.
 
+use burn::module::{ModuleMapper, Param};
 use burn::prelude::*;
+use burn::tensor::Distribution;
 use dqrm_shared::camera::Resolution;
 use dqrm_shared::env::{Env, EnvConfig};
 use dqrm_shared::net::checkpoint::{self, CheckpointError, CheckpointMeta};
@@ -9,12 +11,22 @@ use dqrm_shared::net::{FcnConfig, InputSpec, PickPlaceNet};
 use dqrm_shared::rm::RewardScheme;
 use dqrm_shared::task::TaskKind;
 
+/// Adds noise to every weight: a fresh network's output layer is zero, so
+/// its heatmaps would be equal whatever was loaded.
+struct Jitter;
+
+impl ModuleMapper for Jitter {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        param.map(|t| t.clone() + t.random_like(Distribution::Normal(0.0, 0.1)))
+    }
+}
+
 fn setup() -> (PickPlaceNet, InputSpec, FcnConfig, Device) {
     let device = Device::flex();
     device.seed(7);
     let spec = InputSpec { resolution: Resolution::SMALL, held_channel: false, rm_states: 3 };
-    let config = FcnConfig::new(spec.channels()).with_base(4);
-    (PickPlaceNet::new(&config, &device), spec, config, device)
+    let config = FcnConfig::new(spec.channels()).with_base(4).with_skips(true);
+    (PickPlaceNet::new(&config, &device).map(&mut Jitter), spec, config, device)
 }
 
 fn input(spec: &InputSpec) -> Vec<f32> {
@@ -32,6 +44,8 @@ fn saved_and_loaded_network_gives_bit_identical_heatmaps() {
     let meta = CheckpointMeta::from_json(&meta.to_json()).expect("own description parses");
     let loaded = meta.load(&bytes, &device).expect("own weights load");
     let after = loaded.heatmaps(&spec, input(&spec), &device);
+    let spread = |v: &[f32]| v.iter().fold(f32::MIN, |a, &b| a.max(b)) - v.iter().fold(f32::MAX, |a, &b| a.min(b));
+    assert!(spread(&before.pick) > 1e-3 && spread(&before.place) > 1e-3, "the heatmaps should not be flat");
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(&before.pick), bits(&after.pick));
     assert_eq!(bits(&before.place), bits(&after.place));

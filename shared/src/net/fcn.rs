@@ -21,6 +21,13 @@ pub struct FcnConfig {
     /// Residual blocks per stage (2 in ResNet43_8s).
     #[config(default = 1)]
     pub blocks: usize,
+    /// U-Net style skips: the decoder adds the encoder's features of the
+    /// same resolution after each ×2 upsampling (no extra weights; the
+    /// channel counts already match). ResNet43_8s has none; without them
+    /// the full-resolution detail (where a 5-pixel block is) must survive a
+    /// stride-8 bottleneck, which a small network learns too slowly.
+    #[config(default = false)]
+    pub skips: bool,
 }
 
 /// A bottleneck residual block: 1×1 → ReLU → 3×3 → ReLU → 1×1, plus a 1×1
@@ -71,12 +78,37 @@ const RELU_GAIN: f64 = std::f64::consts::SQRT_2;
 const BRANCH_GAIN: f64 = std::f64::consts::FRAC_1_SQRT_2;
 
 fn conv(cin: usize, cout: usize, k: usize, stride: usize, gain: f64, device: &Device) -> Conv2d {
+    conv_init(cin, cout, k, stride, Initializer::KaimingNormal { gain, fan_out_only: false }, device)
+}
+
+fn conv_init(cin: usize, cout: usize, k: usize, stride: usize, init: Initializer, device: &Device) -> Conv2d {
     Conv2dConfig::new([cin, cout], [k, k])
         .with_stride([stride, stride])
         .with_padding(PaddingConfig2d::Explicit(k / 2, k / 2, k / 2, k / 2))
-        .with_initializer(Initializer::KaimingNormal { gain, fan_out_only: false })
+        .with_initializer(init)
         .with_bias(true)
         .init(device)
+}
+
+/// The head's last block with its two output convolutions (branch and
+/// shortcut) initialised to zero, so a fresh network says Q = 0 at every
+/// pixel. Under the paper's shaping Q* = 0 for every optimal action, so the
+/// first TD targets `r + γ·max Q(s')` are already the true ones; a random
+/// output layer instead starts with spatial noise of unit size whose max
+/// over thousands of pixels inflates every target, ~10× the reward gaps
+/// (≈0.07) the network has to learn. Gradients still reach the body from
+/// the first update on (the zeroed layer's own gradient is not zero).
+fn zero_output(mut head: Vec<Block>, device: &Device) -> Vec<Block> {
+    let last = head.last_mut().expect("a stage has at least one block");
+    let zero = |c: &Conv2d| {
+        let [cout, cin, k, _] = c.weight.dims();
+        conv_init(cin, cout, k, 1, Initializer::Zeros, device)
+    };
+    last.c3 = zero(&last.c3);
+    if let Some(s) = &last.shortcut {
+        last.shortcut = Some(zero(s));
+    }
+    head
 }
 
 fn stage(
@@ -104,6 +136,7 @@ pub struct Fcn {
     up1: Vec<Block>,
     up2: Vec<Block>,
     head: Vec<Block>,
+    skips: bool,
 }
 
 impl FcnConfig {
@@ -120,7 +153,8 @@ impl FcnConfig {
             bottleneck: stage(8 * c, 4 * c, 1, n, None, true, device),
             up1: stage(4 * c, 2 * c, 1, n, None, true, device),
             up2: stage(2 * c, c, 1, n, None, true, device),
-            head: stage(c, 1, 1, n, Some((c / 4).max(4)), false, device),
+            head: zero_output(stage(c, 1, 1, n, Some((c / 4).max(4)), false, device), device),
+            skips: self.skips,
         }
     }
 
@@ -153,11 +187,23 @@ impl Fcn {
     /// `x`: `[batch, in_channels, H, W]` → Q values `[batch, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<3> {
         let mut x = relu(self.stem.forward(x));
-        for b in self.encoder.iter().chain(&self.bottleneck) {
+        // The encoder's output at full, 1/2 and 1/4 resolution, for the skips.
+        let n = self.encoder.len() / 4;
+        let mut skips = vec![];
+        for (i, b) in self.encoder.iter().enumerate() {
+            x = b.forward(x);
+            if self.skips && (i + 1) % n == 0 && i + 1 < self.encoder.len() {
+                skips.push(x.clone());
+            }
+        }
+        for b in &self.bottleneck {
             x = b.forward(x);
         }
         for stage in [&self.up1, &self.up2, &self.head] {
             x = upsample2(x);
+            if let Some(skip) = skips.pop() {
+                x = x + skip;
+            }
             for b in stage {
                 x = b.forward(x);
             }

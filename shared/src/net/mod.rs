@@ -21,8 +21,8 @@ pub enum NetPreset {
     /// The paper: ResNet43_8s (base 64, 2 blocks per stage) at 320×160, for a GPU.
     Paper,
     /// The CPU preset, chosen by measurement (docs/RESULTS.md): base 8,
-    /// 1 block per stage at 64×32 — the only size that has learned on this
-    /// machine so far.
+    /// 1 block per stage at 64×32, with U-Net skips (see
+    /// [`FcnConfig::skips`]).
     Cpu,
 }
 
@@ -44,7 +44,7 @@ impl NetPreset {
 
     pub fn fcn(self, in_channels: usize) -> FcnConfig {
         let (base, blocks) = self.size();
-        FcnConfig::new(in_channels).with_base(base).with_blocks(blocks)
+        FcnConfig::new(in_channels).with_base(base).with_blocks(blocks).with_skips(self == Self::Cpu)
     }
 }
 
@@ -164,6 +164,20 @@ mod tests {
         let base16 = FcnConfig::new(6).with_base(16).with_blocks(1);
         assert_eq!((base16.macs(32, 64) as f64 / 1e4).round() / 100.0, 31.33);
         assert_eq!((NetPreset::Cpu.fcn(6).macs(32, 64) as f64 / 1e4).round() / 100.0, 8.54);
+    }
+
+    #[test]
+    fn a_fresh_network_says_q_is_zero_everywhere() {
+        let device = Device::flex();
+        for skips in [false, true] {
+            let net = PickPlaceNet::new(&NetPreset::Cpu.fcn(5).with_skips(skips), &device);
+            let x = Tensor::<4>::random([2, 5, 32, 64], burn::tensor::Distribution::Default, &device);
+            let (pick, place) = net.forward(x);
+            for q in [pick, place] {
+                let v = q.into_data().try_into_vec::<f32>().expect("f32");
+                assert!(v.iter().all(|&q| q == 0.0), "skips {skips}: a fresh Q map should be exactly 0");
+            }
+        }
     }
 
     #[test]

@@ -46,6 +46,10 @@ pub struct TrainConfig {
     #[arg(long)]
     #[serde(default)]
     pub blocks: Option<usize>,
+    /// U-Net skips in the networks, true or false (default: the preset's).
+    #[arg(long)]
+    #[serde(default)]
+    pub skips: Option<bool>,
     /// Camera and network resolution (default: the preset's).
     #[arg(long)]
     pub resolution: Option<Resolution>,
@@ -115,10 +119,12 @@ impl TrainConfig {
 
     /// The network of each heatmap for `in_channels` inputs.
     pub fn fcn(&self, in_channels: usize) -> dqrm_shared::net::FcnConfig {
-        let (base, blocks) = self.preset.size();
-        dqrm_shared::net::FcnConfig::new(in_channels)
+        let preset = self.preset.fcn(in_channels);
+        let (base, blocks, skips) = (preset.base, preset.blocks, preset.skips);
+        preset
             .with_base(self.base.unwrap_or(base))
             .with_blocks(self.blocks.unwrap_or(blocks))
+            .with_skips(self.skips.unwrap_or(skips))
     }
 
     /// The paper gives DQN the held-block channel in kitting only.
