@@ -29,6 +29,8 @@ enum Command {
     Train(Box<cmd::train::Args>),
     /// Evaluate a checkpoint greedily on held-out test seeds.
     Eval(cmd::train::EvalArgs),
+    /// Compare runs: success against batch steps per variant (SVG) and a table.
+    Compare(cmd::compare::Args),
     /// Draw a checkpoint's pick and place Q heatmaps for a scene (PNG).
     Heatmap(cmd::heatmap::Args),
     /// Build and inspect reward machines.
@@ -44,6 +46,7 @@ fn main() -> anyhow::Result<()> {
         Command::Replay(args) => cmd::replay::run(args),
         Command::Train(args) => cmd::train::run(*args),
         Command::Eval(args) => cmd::train::eval(args),
+        Command::Compare(args) => cmd::compare::run(args),
         Command::Heatmap(args) => cmd::heatmap::run(args),
         Command::Rm(args) => cmd::rm::run(args),
         Command::Bench(args) => cmd::bench::run(args),

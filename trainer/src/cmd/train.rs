@@ -65,6 +65,15 @@ pub struct EvalArgs {
     /// Greedy episodes on held-out test seeds.
     #[arg(long, default_value_t = 20)]
     episodes: u64,
+    /// Index of the first test seed (training runs evaluate on 0, 1, …; a
+    /// checkpoint chosen by those evaluations is fairly measured on later
+    /// ones).
+    #[arg(long, default_value_t = 0)]
+    first_seed: u64,
+    /// With a run folder: its checkpoint with the best in-run evaluation
+    /// (the latest among ties) instead of its latest.
+    #[arg(long)]
+    best: bool,
     /// Write the episodes here (JSON Lines).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -86,16 +95,44 @@ pub fn checkpoint_dirs(path: &std::path::Path) -> Result<(PathBuf, PathBuf)> {
 }
 
 pub fn eval(args: EvalArgs) -> Result<()> {
-    let (dir, run_root) = checkpoint_dirs(&args.checkpoint)?;
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let (dir, run_root) = match args.best {
+        true => (best_checkpoint(&args.checkpoint)?, args.checkpoint.clone()),
+        false => checkpoint_dirs(&args.checkpoint)?,
+    };
     let agent = load_agent(&dir, &run_root, &args.device)?;
     let env_config = EnvConfig::paper(agent.rm.task).with_resolution(agent.spec.resolution);
     let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let (result, episodes) = evaluate(&agent, env_config, args.episodes, &name);
+    let (result, episodes) = evaluate(&agent, env_config, args.first_seed..args.first_seed + args.episodes, &name);
     if let Some(out) = &args.out {
         crate::files::write_atomic(out, dqrm_shared::episode::to_jsonl(&episodes).as_bytes())?;
     }
-    println!("{}", serde_json::to_string(&result)?);
+    let mut json = serde_json::to_value(&result)?;
+    json["checkpoint"] = dir.display().to_string().into();
+    json["first_seed"] = args.first_seed.into();
+    println!("{json}");
     Ok(())
+}
+
+/// The checkpoint of `run` saved at the batch step of its best evaluation.
+fn best_checkpoint(run: &std::path::Path) -> Result<PathBuf> {
+    let run = RunDir::open(run)?;
+    let evals = crate::train::plots::series(&run, "batch_step", "charts/success_rate")?;
+    let best = evals.iter().fold(None, |b: Option<(f64, f64)>, &(step, s)| match b {
+        Some((_, bs)) if bs > s => b,
+        _ => Some((step, s)),
+    });
+    let (step, success) = best.context("the run has no evaluation yet")?;
+    let dir = run.root.join("checkpoints").join(format!("step-{step}"));
+    if !dir.is_dir() {
+        bail!(
+            "the best evaluation ({:.0}% at batch step {step}) has no checkpoint; train with --checkpoint-every equal to --eval-every",
+            100.0 * success
+        );
+    }
+    Ok(dir)
 }
 
 /// An agent from a checkpoint folder and the RM of its run (or of the

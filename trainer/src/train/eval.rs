@@ -1,5 +1,7 @@
 //! Greedy evaluation on held-out test seeds, recorded as episodes.
 
+use std::ops::Range;
+
 use dqrm_shared::env::{Env, EnvConfig};
 use dqrm_shared::episode::{Episode, EpisodeStep, Source};
 use dqrm_shared::seeds::test_seed;
@@ -18,13 +20,15 @@ pub struct EvalResult {
     pub episodes: u64,
 }
 
-/// Runs `n` greedy episodes on test seeds `0..n`; returns the result and
-/// the episodes, each step with its action's Q, reward and RM state.
-pub fn evaluate(agent: &Agent, config: EnvConfig, n: u64, checkpoint: &str) -> (EvalResult, Vec<Episode>) {
-    let mut env = Env::new(config, test_seed(0));
+/// Runs one greedy episode on each test seed of `seeds` (indices into the
+/// held-out test seeds); returns the result and the episodes, each step with
+/// its action's Q, reward and RM state.
+pub fn evaluate(agent: &Agent, config: EnvConfig, seeds: Range<u64>, checkpoint: &str) -> (EvalResult, Vec<Episode>) {
+    let n = seeds.end.saturating_sub(seeds.start);
+    let mut env = Env::new(config, test_seed(seeds.start));
     let mut episodes = Vec::with_capacity(n as usize);
     let (mut successes, mut total_return, mut goal_steps) = (0u64, 0.0f64, 0u64);
-    for i in 0..n {
+    for i in seeds {
         env.reset(test_seed(i));
         let source = Source::Agent { variant: agent.scheme.name().into(), checkpoint: checkpoint.into() };
         let mut episode = Episode::start(&env, source);

@@ -183,7 +183,7 @@ fn eval_and_log(
     started: Instant,
 ) -> Result<EvalResult> {
     let name = format!("step-{}", p.batch_steps);
-    let (result, episodes) = evaluate(agent, env_config, config.eval_episodes, &name);
+    let (result, episodes) = evaluate(agent, env_config, 0..config.eval_episodes, &name);
     run.write_episodes(&format!("eval-{name}.jsonl"), &episodes)?;
     run.append_metrics(&json!({
         "batch_step": p.batch_steps, "episode": p.episodes, "env_steps": p.env_steps,

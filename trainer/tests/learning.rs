@@ -1,0 +1,83 @@
+//! Learning, asserted (issue 4): a fixed budget of DQRM batch steps on
+//! stacking reaches at least 80% greedy success on 20 held-out test seeds,
+//! and the default checkpoints shipped in `static/` still load into today's
+//! network and reach the success recorded beside them.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn trainer(args: &[&str]) -> Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_trainer")).args(args).output().expect("trainer should start");
+    assert!(out.status.success(), "trainer {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    out
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("the trainer sits in the workspace").to_path_buf()
+}
+
+/// `trainer eval`'s success rate over `episodes` held-out seeds from index
+/// `first`.
+fn eval_success(checkpoint: &Path, first: u32, episodes: u32) -> f64 {
+    let path = checkpoint.to_str().expect("utf-8");
+    let (first, n) = (first.to_string(), episodes.to_string());
+    let out = trainer(&["eval", "--checkpoint", path, "--first-seed", &first, "--episodes", &n]);
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("eval prints one JSON object");
+    assert_eq!(json["episodes"], episodes, "{json}");
+    json["success_rate"].as_f64().expect("a success rate")
+}
+
+/// The budget is counted in batch updates, never wall clock; the paper's
+/// DQRM needed about 200 on stacking, this one reaches 100% at about 20
+/// (docs/RESULTS.md), so 60 leaves a margin without testing luck.
+const BUDGET: &str = "60";
+
+#[test]
+fn dqrm_learns_stacking_within_a_fixed_budget() {
+    let runs = std::env::temp_dir().join(format!("dqrm-learning-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&runs);
+    #[rustfmt::skip]
+    trainer(&[
+        "train", "--task", "stack", "--variant", "dqrm", "--seed", "0", "--demos", "10",
+        "--batch-steps", BUDGET, "--eval-every", "1000000", "--eval-episodes", "20",
+        "--runs-dir", runs.to_str().expect("utf-8"),
+    ]);
+    let run = std::fs::read_dir(&runs).expect("runs folder").next().expect("one run").expect("entry").path();
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
+    let last_eval: serde_json::Value = metrics
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .rfind(|m| m.get("charts/success_rate").is_some())
+        .expect("the run evaluates at its end");
+    assert_eq!(last_eval["batch_step"].as_u64(), Some(BUDGET.parse().expect("number")));
+    let success = last_eval["charts/success_rate"].as_f64().expect("a rate");
+    assert!(
+        success >= 0.8,
+        "DQRM on stacking reached {:.0}% after {BUDGET} batch steps; at least 80% expected",
+        100.0 * success
+    );
+    // The saved checkpoint is the policy that was measured.
+    assert_eq!(
+        eval_success(&run, 0, 20),
+        success,
+        "eval of the final checkpoint should reproduce the run's last evaluation"
+    );
+    let _ = std::fs::remove_dir_all(&runs);
+}
+
+#[test]
+fn shipped_default_checkpoints_load_and_succeed() {
+    for task in ["stack", "kitting"] {
+        let dir = repo().join("static/checkpoints").join(task);
+        // Seeds 20-39: neither trained on nor used to choose the checkpoint.
+        let success = eval_success(&dir, 20, 20);
+        let recorded: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("eval.json")).expect("eval.json beside the weights"),
+        )
+        .expect("eval.json is JSON");
+        let recorded = recorded["success_rate"].as_f64().expect("a recorded success rate");
+        // Another CPU may round a near-tie differently, so the check is the
+        // issue's bar, not bit equality with the recorded rate.
+        assert!(success >= 0.9, "{task}: the shipped checkpoint reached {success} today, {recorded} when recorded");
+    }
+}
