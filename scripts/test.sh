@@ -10,8 +10,9 @@ ensure_node
 t0=$(date +%s)
 log "cargo fmt --check"
 cargo fmt --all -- --check
-log "cargo clippy -D warnings"
-cargo clippy --workspace --all-targets -q -- -D warnings
+# With the GPU backend (burn's wgpu) too, so `--features gpu` keeps building.
+log "cargo clippy -D warnings (with --features gpu)"
+cargo clippy --workspace --all-targets --features dqrm-trainer/gpu -q -- -D warnings
 log "building shared for wasm32-unknown-unknown (and the hash-check module)"
 cargo build -q -p dqrm-shared -p dqrm-wasm-golden --target wasm32-unknown-unknown --target-dir target/wasm
 log "cargo test"
