@@ -2,9 +2,11 @@
 //! networks, and every type that crosses a process or the network. Pure: no
 //! files, clock, network or global RNG; builds for `wasm32-unknown-unknown`.
 
+pub mod api;
 pub mod arm;
 pub mod camera;
 pub mod convert;
+pub mod demo;
 pub mod env;
 pub mod episode;
 pub mod features;

@@ -5,6 +5,7 @@ mod cmd;
 mod files;
 mod image;
 mod progress;
+mod serve;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -35,6 +36,9 @@ enum Command {
     Rm(cmd::rm::Args),
     /// Benchmark the world (physics, rendering, episodes).
     Bench(cmd::bench::Args),
+    /// Serve the lab: runs, checkpoints, episodes and demonstrations over
+    /// HTTP, and the built web app.
+    Serve(cmd::serve::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -47,5 +51,6 @@ fn main() -> anyhow::Result<()> {
         Command::Heatmap(args) => cmd::heatmap::run(args),
         Command::Rm(args) => cmd::rm::run(args),
         Command::Bench(args) => cmd::bench::run(args),
+        Command::Serve(args) => cmd::serve::run(args),
     }
 }

@@ -7,6 +7,7 @@ pub mod heatmap;
 pub mod render;
 pub mod replay;
 pub mod rm;
+pub mod serve;
 pub mod train;
 
 use dqrm_shared::task::OracleOrder;

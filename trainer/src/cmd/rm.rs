@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use dqrm_shared::rm::{RewardMachine, RmState, PAPER_GAMMA};
 
-use crate::files::{read_episodes, write_atomic};
+use crate::files::{episode_files, read_episodes, write_atomic};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -18,7 +18,7 @@ pub struct Args {
 enum Command {
     /// Build a reward machine from demonstrations.
     Build {
-        /// Demonstration file(s) (JSON Lines); only successful episodes are used.
+        /// Demonstration files (JSON Lines) or folders of them; only successful episodes are used.
         #[arg(long, required = true, num_args = 1..)]
         demos: Vec<PathBuf>,
         /// Output RM file (JSON).
@@ -53,8 +53,8 @@ fn build(files: &[PathBuf], out: &std::path::Path, gamma: f32) -> Result<()> {
         bail!("--gamma must be in (0, 1], got {gamma}");
     }
     let mut episodes = vec![];
-    for f in files {
-        episodes.extend(read_episodes(f)?);
+    for f in episode_files(files)? {
+        episodes.extend(read_episodes(&f)?);
     }
     let Some(task) = episodes.first().map(|e| e.task) else { bail!("no demonstrations in {files:?}") };
     if let Some(other) = episodes.iter().find(|e| e.task != task) {

@@ -1,11 +1,12 @@
 //! `trainer train` and `trainer eval`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use dqrm_shared::env::EnvConfig;
 use dqrm_shared::rm::RewardMachine;
 
+use crate::serve::Server;
 use crate::train::agent::Agent;
 use crate::train::config::TrainConfig;
 use crate::train::eval::evaluate;
@@ -15,12 +16,18 @@ use crate::train::rundir::{read_checkpoint, RunDir, RM_FILE};
 #[derive(clap::Args)]
 pub struct Args {
     /// Continue the run in this folder from its latest checkpoint (its
-    /// config.json gives every setting, so this option comes alone).
-    #[arg(long, exclusive = true)]
+    /// config.json gives every setting, so no training option comes with it).
+    #[arg(long, conflicts_with_all = ["TrainConfig", "runs_dir"])]
     resume: Option<PathBuf>,
     /// Folder under which new runs are created.
     #[arg(long, default_value = "runs")]
     runs_dir: PathBuf,
+    /// Also run the lab server (as `trainer serve`) over the runs folder
+    /// while training, and after it until interrupted.
+    #[arg(long)]
+    serve: bool,
+    #[command(flatten)]
+    server: crate::serve::Options,
     #[command(flatten)]
     config: Option<TrainConfig>,
 }
@@ -31,7 +38,10 @@ pub fn run(args: Args) -> Result<()> {
             let run = RunDir::open(path)?;
             (run.read_config()?, run, true)
         }
-        (None, Some(config)) => {
+        (None, Some(mut config)) => {
+            // Folders become their files, so the run's config names exactly
+            // the demonstrations it was trained on.
+            config.demos_from = crate::files::episode_files(&config.demos_from)?;
             let run = RunDir::create(&args.runs_dir, &config)?;
             (config, run, false)
         }
@@ -39,6 +49,13 @@ pub fn run(args: Args) -> Result<()> {
     };
     eprintln!("run: {}", run_dir.root.display());
     eprintln!("config: {}", serde_json::to_string_pretty(&config)?);
+    let server = match args.serve {
+        true => {
+            let runs = run_dir.root.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            Some(Server::bind(runs.to_path_buf(), &args.server)?.spawn()?)
+        }
+        false => None,
+    };
     let summary = train(&config, &run_dir, resume)?;
     let e = &summary.final_eval;
     println!(
@@ -53,6 +70,10 @@ pub fn run(args: Args) -> Result<()> {
         summary.wall_s,
         run_dir.root.display()
     );
+    if let Some(server) = server {
+        eprintln!("training finished; still serving the lab until interrupted (Ctrl-C)");
+        let _ = server.join();
+    }
     Ok(())
 }
 

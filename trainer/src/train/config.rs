@@ -27,8 +27,10 @@ pub struct TrainConfig {
     /// Oracle demonstrations to generate (ignored with --demos-from).
     #[arg(long, default_value_t = 10)]
     pub demos: usize,
-    /// Demonstration files (JSON Lines) to use instead of the oracle's; they
-    /// must be at the training resolution. The RM is built from them too.
+    /// Demonstration files (JSON Lines) to use instead of the oracle's, or
+    /// folders of them (e.g. the lab server's demos/, read when the run
+    /// starts); they must be at the training resolution. The RM is built
+    /// from them too.
     #[arg(long, num_args = 1..)]
     #[serde(default)]
     pub demos_from: Vec<PathBuf>,

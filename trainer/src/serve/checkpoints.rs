@@ -1,0 +1,134 @@
+//! Checkpoints: the list of a run's, and downloads of a checkpoint's
+//! description and weights (the burnpack record the browser loads). A
+//! checkpoint folder never changes once published, so both are served with
+//! a strong `ETag`, `Cache-Control: immutable` and `304` on `If-None-Match`;
+//! weights are checked against the description before they are sent.
+
+use std::fs;
+use std::sync::Arc;
+
+use axum::extract::State;
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
+use dqrm_shared::api::{check_name, CheckpointList, CheckpointSummary, ErrorCode};
+use dqrm_shared::net::checkpoint::{weights_hash, CheckpointMeta, META_FILE, WEIGHTS_FILE};
+
+use super::error::{ApiResult, Failure};
+use super::extract::ApiPath;
+use super::runs::open_run;
+use super::{blocking, Lab};
+use crate::train::rundir::RunDir;
+
+const IMMUTABLE: &str = "public, max-age=31536000, immutable";
+
+pub fn routes() -> Router<Arc<Lab>> {
+    Router::new()
+        .route("/api/runs/{run}/checkpoints", get(list))
+        .route("/api/runs/{run}/checkpoints/{name}/{file}", get(download))
+}
+
+/// The published checkpoints of `run` (folders `step-<n>` whose description
+/// parses), by batch steps.
+pub fn list_in(run: &RunDir) -> anyhow::Result<Vec<CheckpointSummary>> {
+    let dir = run.root.join("checkpoints");
+    let entries = match fs::read_dir(&dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(vec![]),
+        Err(e) => return Err(e.into()),
+    };
+    let mut out = vec![];
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if !is_checkpoint_name(&name) {
+            continue; // also skips a `.step-<n>.<pid>.tmp` folder being written
+        }
+        if let Ok(text) = fs::read_to_string(entry.path().join(META_FILE)) {
+            if let Ok(meta) = CheckpointMeta::from_json(&text) {
+                out.push(CheckpointSummary {
+                    name,
+                    batch_steps: meta.batch_steps,
+                    episodes: meta.episodes,
+                    env_steps: meta.env_steps,
+                    weights_len: meta.weights_len,
+                    weights_hash: meta.weights_hash,
+                });
+            }
+        }
+    }
+    out.sort_by_key(|c| c.batch_steps);
+    Ok(out)
+}
+
+fn is_checkpoint_name(name: &str) -> bool {
+    name.strip_prefix("step-").is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+}
+
+async fn list(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> ApiResult<Json<CheckpointList>> {
+    blocking(move || {
+        let run = open_run(&lab, &name)?;
+        let checkpoints = list_in(&run)?;
+        let latest = run.latest().ok().flatten().and_then(|p| Some(p.file_name()?.to_string_lossy().into_owned()));
+        Ok(Json(CheckpointList { checkpoints, latest }))
+    })
+    .await
+}
+
+async fn download(
+    State(lab): State<Arc<Lab>>,
+    ApiPath((run, name, file)): ApiPath<(String, String, String)>,
+    headers: HeaderMap,
+) -> ApiResult<Response> {
+    check_name(&name)?;
+    if !is_checkpoint_name(&name) {
+        return Err(Failure::not_found(format!("{name:?} is not a checkpoint name (step-<batch steps>)")));
+    }
+    if file != META_FILE && file != WEIGHTS_FILE {
+        return Err(Failure::not_found(format!("a checkpoint serves {META_FILE} and {WEIGHTS_FILE}, not {file:?}")));
+    }
+    let if_none_match = headers.get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok()).map(str::to_string);
+    blocking(move || {
+        let dir = open_run(&lab, &run)?.root.join("checkpoints").join(&name);
+        let meta_bytes = fs::read(dir.join(META_FILE))
+            .map_err(|_| Failure::not_found(format!("run {run:?} has no checkpoint {name:?}")))?;
+        let meta = std::str::from_utf8(&meta_bytes)
+            .ok()
+            .and_then(|text| CheckpointMeta::from_json(text).ok())
+            .ok_or_else(|| corrupt(format!("{name}/{META_FILE} is not a valid checkpoint description")))?;
+        let (etag, content_type) = match file.as_str() {
+            META_FILE => (format!("\"{}\"", weights_hash(&meta_bytes)), "application/json"),
+            _ => (format!("\"{}\"", meta.weights_hash), "application/octet-stream"),
+        };
+        let etag = HeaderValue::from_str(&etag).map_err(Failure::internal)?;
+        let cache = [(header::ETAG, etag.clone()), (header::CACHE_CONTROL, HeaderValue::from_static(IMMUTABLE))];
+        if if_none_match.as_deref().is_some_and(|v| matches_etag(v, &etag)) {
+            return Ok((StatusCode::NOT_MODIFIED, cache).into_response());
+        }
+        let body = match file.as_str() {
+            META_FILE => meta_bytes,
+            _ => verified_weights(&dir, &meta, &name)?,
+        };
+        Ok((cache, [(header::CONTENT_TYPE, content_type)], body).into_response())
+    })
+    .await
+}
+
+/// The weights, if their length and hash are the description's.
+fn verified_weights(dir: &std::path::Path, meta: &CheckpointMeta, name: &str) -> ApiResult<Vec<u8>> {
+    let bytes = fs::read(dir.join(WEIGHTS_FILE)).map_err(|e| corrupt(format!("{name}/{WEIGHTS_FILE}: {e}")))?;
+    if bytes.len() as u64 != meta.weights_len || weights_hash(&bytes) != meta.weights_hash {
+        return Err(corrupt(format!("{name}/{WEIGHTS_FILE} does not match its description's length and hash")));
+    }
+    Ok(bytes)
+}
+
+fn corrupt(detail: String) -> Failure {
+    Failure::new(StatusCode::INTERNAL_SERVER_ERROR, ErrorCode::Corrupt, detail)
+}
+
+/// `If-None-Match`: `*` or a list of tags, weak ones compared weakly.
+fn matches_etag(header: &str, etag: &HeaderValue) -> bool {
+    let ours = etag.to_str().unwrap_or("");
+    header.split(',').map(str::trim).any(|tag| tag == "*" || tag.trim_start_matches("W/") == ours)
+}

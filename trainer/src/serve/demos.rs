@@ -1,0 +1,58 @@
+//! Demonstrations: the list, and uploads. An upload is replayed in the
+//! world from its seed (`dqrm_shared::demo::record`) and, if it reaches the
+//! goal, stored as `<demos>/<id>.jsonl` under its content-addressed id:
+//! written to a unique temporary file, fsynced, and linked into place
+//! without ever replacing a file, so concurrent uploads cannot overwrite
+//! each other and the same upload twice stores one file.
+
+use std::sync::Arc;
+
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::State;
+use axum::http::{HeaderMap, StatusCode};
+use axum::routing::get;
+use axum::{Json, Router};
+use dqrm_shared::api::{DemoCreated, DemoUpload, EpisodeFileList, ErrorCode};
+use dqrm_shared::demo::{demo_id, record};
+use dqrm_shared::episode::to_jsonl;
+use dqrm_shared::world::PhysicsConfig;
+
+use super::error::{ApiResult, Failure};
+use super::extract::json_body;
+use super::{blocking, episodes, Lab};
+use crate::files::write_new;
+
+pub fn routes() -> Router<Arc<Lab>> {
+    Router::new().route("/api/demos", get(list).post(upload))
+}
+
+async fn list(State(lab): State<Arc<Lab>>) -> ApiResult<Json<EpisodeFileList>> {
+    blocking(move || episodes::list(&lab.demos_dir).map(Json)).await
+}
+
+async fn upload(
+    State(lab): State<Arc<Lab>>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult<(StatusCode, Json<DemoCreated>)> {
+    let upload: DemoUpload = json_body(&headers, body)?;
+    let _permit = lab.replays.acquire().await.map_err(Failure::internal)?;
+    let lab = Arc::clone(&lab);
+    blocking(move || store(&lab, &upload)).await
+}
+
+fn store(lab: &Lab, upload: &DemoUpload) -> ApiResult<(StatusCode, Json<DemoCreated>)> {
+    let episode = record(upload, PhysicsConfig::default())
+        .map_err(|e| Failure::new(StatusCode::UNPROCESSABLE_ENTITY, ErrorCode::InvalidDemo, e.to_string()))?;
+    let text = to_jsonl([&episode]);
+    let id = demo_id(&episode, text.as_bytes());
+    let path = lab.demos_dir.join(format!("{id}.jsonl"));
+    let created = write_new(&path, text.as_bytes())?;
+    if !created && std::fs::read(&path).ok().as_deref() != Some(text.as_bytes()) {
+        let detail = format!("a different demonstration is already stored as {id}; it was kept");
+        return Err(Failure::new(StatusCode::CONFLICT, ErrorCode::Conflict, detail));
+    }
+    let status = if created { StatusCode::CREATED } else { StatusCode::OK };
+    Ok((status, Json(DemoCreated { id, created, steps: episode.steps.len() })))
+}
