@@ -96,6 +96,7 @@ async fn download(
             .ok()
             .and_then(|text| CheckpointMeta::from_json(text).ok())
             .ok_or_else(|| corrupt(format!("{name}/{META_FILE} is not a valid checkpoint description")))?;
+        // The description's tag is the same FNV-1a over its own bytes.
         let (etag, content_type) = match file.as_str() {
             META_FILE => (format!("\"{}\"", weights_hash(&meta_bytes)), "application/json"),
             _ => (format!("\"{}\"", meta.weights_hash), "application/octet-stream"),

@@ -9,6 +9,7 @@ mod episodes;
 mod error;
 mod extract;
 mod guard;
+mod metrics;
 mod runs;
 mod web;
 
@@ -135,6 +136,7 @@ fn router(lab: Arc<Lab>) -> Router {
     Router::new()
         .route("/api/health", get(health))
         .merge(runs::routes())
+        .merge(metrics::routes())
         .merge(checkpoints::routes())
         .merge(episodes::routes())
         .merge(demos::routes())

@@ -1,40 +1,27 @@
-//! Runs: the list, one run's config and RM, its metrics (paged by a line
-//! cursor, or streamed as Server-Sent Events) and its plots.
+//! Runs: the list, one run's config and RM, and its plots (metrics are
+//! `metrics.rs`).
 
-use std::collections::VecDeque;
-use std::convert::Infallible;
 use std::fs;
-use std::io::{Read, Seek, SeekFrom};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
-use std::time::Duration;
 
 use axum::extract::State;
-use axum::http::{header, HeaderMap};
-use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::http::header;
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
-use dqrm_shared::api::{
-    check_name, MetricsPage, MetricsQuery, PlotList, RunDetail, RunList, RunSummary, MAX_METRICS_PAGE,
-};
-use futures_util::stream::{self, Stream};
+use dqrm_shared::api::{check_name, PlotList, RunDetail, RunList, RunSummary};
 
 use super::error::{ApiResult, Failure};
-use super::extract::{ApiPath, ApiQuery};
+use super::extract::ApiPath;
 use super::{blocking, checkpoints, Lab};
-use crate::train::rundir::{RunDir, CONFIG_FILE, METRICS_FILE, RM_FILE};
-
-/// How often a metrics stream looks for new lines.
-const STREAM_POLL: Duration = Duration::from_millis(250);
+use crate::train::rundir::{RunDir, CONFIG_FILE, RM_FILE};
 
 pub fn routes() -> Router<Arc<Lab>> {
     Router::new()
         .route("/api/runs", get(list))
         .route("/api/runs/{run}", get(detail))
         .route("/api/runs/{run}/rm", get(rm))
-        .route("/api/runs/{run}/metrics", get(metrics))
-        .route("/api/runs/{run}/metrics/stream", get(metrics_stream))
         .route("/api/runs/{run}/plots", get(plots))
         .route("/api/runs/{run}/plots/{name}", get(plot))
 }
@@ -114,98 +101,6 @@ fn read_file(path: &Path) -> ApiResult<Vec<u8>> {
         }
         _ => Failure::internal(format!("reading {}: {e}", path.display())),
     })
-}
-
-async fn metrics(
-    State(lab): State<Arc<Lab>>,
-    ApiPath(name): ApiPath<String>,
-    ApiQuery(query): ApiQuery<MetricsQuery>,
-) -> ApiResult<Json<MetricsPage>> {
-    blocking(move || {
-        let run = open_run(&lab, &name)?;
-        let mut tail = MetricsTail::new(run.root.join(METRICS_FILE), query.since);
-        let (records, more) = tail.read(MAX_METRICS_PAGE).map_err(|e| Failure::internal(format!("metrics: {e}")))?;
-        let records = records.into_iter().map(|(_, r)| r).collect();
-        Ok(Json(MetricsPage { records, next: tail.lines.max(query.since), more }))
-    })
-    .await
-}
-
-/// New metric records as they are appended, one event each, with the
-/// cursor after it as the event id (a reconnecting `EventSource` sends it
-/// back as `Last-Event-ID`, so nothing is missed or repeated).
-async fn metrics_stream(
-    State(lab): State<Arc<Lab>>,
-    ApiPath(name): ApiPath<String>,
-    ApiQuery(query): ApiQuery<MetricsQuery>,
-    headers: HeaderMap,
-) -> ApiResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
-    let run = open_run(&lab, &name)?;
-    let resume = headers.get("last-event-id").and_then(|v| v.to_str().ok()?.parse::<u64>().ok());
-    let tail = MetricsTail::new(run.root.join(METRICS_FILE), resume.unwrap_or(query.since));
-    let events =
-        stream::unfold((tail, VecDeque::<(u64, serde_json::Value)>::new()), |(mut tail, mut pending)| async move {
-            loop {
-                if let Some((cursor, record)) = pending.pop_front() {
-                    let event = Event::default().id(cursor.to_string()).data(record.to_string());
-                    return Some((Ok(event), (tail, pending)));
-                }
-                tokio::time::sleep(STREAM_POLL).await;
-                let (back, read) = tokio::task::spawn_blocking(move || {
-                    let read = tail.read(MAX_METRICS_PAGE);
-                    (tail, read)
-                })
-                .await
-                .ok()?;
-                tail = back;
-                // A file that cannot be read ends the stream; the client reconnects.
-                pending.extend(read.ok()?.0);
-            }
-        });
-    Ok(Sse::new(events).keep_alive(KeepAlive::default()))
-}
-
-/// Reads `metrics.jsonl` incrementally: complete lines only (the trainer
-/// may be halfway through appending the last one), each counted once.
-pub struct MetricsTail {
-    path: PathBuf,
-    /// Bytes and lines consumed so far.
-    offset: u64,
-    lines: u64,
-    /// Lines up to this cursor are skipped.
-    since: u64,
-}
-
-impl MetricsTail {
-    pub fn new(path: PathBuf, since: u64) -> Self {
-        Self { path, offset: 0, lines: 0, since }
-    }
-
-    /// Up to `limit` new records, each with the cursor after it, and
-    /// whether complete lines were left unread.
-    pub fn read(&mut self, limit: usize) -> std::io::Result<(Vec<(u64, serde_json::Value)>, bool)> {
-        let mut file = match fs::File::open(&self.path) {
-            Ok(f) => f,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((vec![], false)),
-            Err(e) => return Err(e),
-        };
-        file.seek(SeekFrom::Start(self.offset))?;
-        let mut bytes = vec![];
-        file.read_to_end(&mut bytes)?;
-        let mut records = vec![];
-        for line in bytes.split_inclusive(|b| *b == b'\n').filter(|l| l.ends_with(b"\n")) {
-            if records.len() == limit {
-                return Ok((records, true));
-            }
-            self.offset += line.len() as u64;
-            self.lines += 1;
-            // A complete line that does not parse is skipped, not fatal.
-            if let (true, Ok(record)) = (self.lines > self.since, serde_json::from_slice(line)) {
-                records.push((self.lines, record));
-            }
-        }
-        Ok((records, false))
-    }
 }
 
 async fn plots(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> ApiResult<Json<PlotList>> {
