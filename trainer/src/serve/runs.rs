@@ -1,0 +1,135 @@
+//! Runs: the list, one run's config and RM, and its plots (metrics are
+//! `metrics.rs`).
+
+use std::fs;
+use std::path::Path;
+use std::sync::Arc;
+
+use axum::extract::State;
+use axum::http::header;
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
+use dqrm_shared::api::{check_name, PlotList, RunDetail, RunList, RunSummary};
+
+use super::error::{ApiResult, Failure};
+use super::extract::ApiPath;
+use super::{blocking, checkpoints, Lab};
+use crate::train::rundir::{RunDir, CONFIG_FILE, RM_FILE};
+
+pub fn routes() -> Router<Arc<Lab>> {
+    Router::new()
+        .route("/api/runs", get(list))
+        .route("/api/runs/{run}", get(detail))
+        .route("/api/runs/{run}/rm", get(rm))
+        .route("/api/runs/{run}/plots", get(plots))
+        .route("/api/runs/{run}/plots/{name}", get(plot))
+}
+
+/// The run folder `name` under the runs folder, or a 400/404.
+pub fn open_run(lab: &Lab, name: &str) -> ApiResult<RunDir> {
+    let root = lab.runs_dir.join(check_name(name)?);
+    RunDir::open(&root).map_err(|_| Failure::not_found(format!("no run named {name:?}")))
+}
+
+async fn list(State(lab): State<Arc<Lab>>) -> ApiResult<Json<RunList>> {
+    blocking(move || {
+        let mut runs = vec![];
+        let entries = match fs::read_dir(&lab.runs_dir) {
+            Ok(entries) => entries,
+            // No runs folder yet: nothing has been trained.
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Json(RunList { runs })),
+            Err(e) => return Err(Failure::internal(format!("reading {}: {e}", lab.runs_dir.display()))),
+        };
+        for entry in entries.flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            // Folders that are not runs (no readable config) are not listed.
+            if let Ok(run) = open_run(&lab, &name) {
+                if let Ok(summary) = summary(&run, &name) {
+                    runs.push(summary);
+                }
+            }
+        }
+        runs.sort_by(|a, b| a.name.cmp(&b.name));
+        Ok(Json(RunList { runs }))
+    })
+    .await
+}
+
+fn summary(run: &RunDir, name: &str) -> anyhow::Result<RunSummary> {
+    let config = run.read_config()?;
+    let checkpoints = checkpoints::list_in(run)?;
+    let latest = run.latest().ok().flatten().and_then(|p| Some(p.file_name()?.to_string_lossy().into_owned()));
+    let latest_batch_steps =
+        latest.as_ref().and_then(|l| checkpoints.iter().find(|c| &c.name == l)).map(|c| c.batch_steps);
+    Ok(RunSummary {
+        name: name.to_string(),
+        task: config.task,
+        variant: config.variant,
+        seed: config.seed,
+        resolution: config.resolution(),
+        batch_steps_budget: config.batch_steps,
+        checkpoints: checkpoints.len(),
+        latest_checkpoint: latest,
+        latest_batch_steps,
+    })
+}
+
+async fn detail(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> ApiResult<Json<RunDetail>> {
+    blocking(move || {
+        let run = open_run(&lab, &name)?;
+        let summary = summary(&run, &name)?;
+        let text = read_file(&run.root.join(CONFIG_FILE))?;
+        let config = serde_json::from_slice(&text).map_err(|e| Failure::internal(format!("{CONFIG_FILE}: {e}")))?;
+        Ok(Json(RunDetail { summary, config }))
+    })
+    .await
+}
+
+/// `rm.json` as the trainer wrote it (its format is `dqrm_shared::rm`'s).
+async fn rm(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> ApiResult<Response> {
+    let bytes = blocking(move || read_file(&open_run(&lab, &name)?.root.join(RM_FILE))).await?;
+    Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response())
+}
+
+/// A file of a run, or a 404 naming it.
+fn read_file(path: &Path) -> ApiResult<Vec<u8>> {
+    fs::read(path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => {
+            let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            Failure::not_found(format!("the run has no {name} (yet)"))
+        }
+        _ => Failure::internal(format!("reading {}: {e}", path.display())),
+    })
+}
+
+async fn plots(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> ApiResult<Json<PlotList>> {
+    blocking(move || {
+        let run = open_run(&lab, &name)?;
+        let entries = fs::read_dir(&run.root).map_err(|e| Failure::internal(format!("reading the run: {e}")))?;
+        let mut plots: Vec<String> = entries
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".svg") && check_name(n).is_ok())
+            .collect();
+        plots.sort();
+        Ok(Json(PlotList { plots }))
+    })
+    .await
+}
+
+async fn plot(State(lab): State<Arc<Lab>>, ApiPath((run, name)): ApiPath<(String, String)>) -> ApiResult<Response> {
+    check_name(&name)?;
+    if !name.ends_with(".svg") {
+        return Err(Failure::not_found(format!(
+            "{name:?} is not a plot; plots are .svg files (GET …/plots lists them)"
+        )));
+    }
+    let bytes = blocking(move || read_file(&open_run(&lab, &run)?.root.join(name))).await?;
+    // A plot opened on its own runs no script and loads nothing.
+    let headers = [
+        (header::CONTENT_TYPE, "image/svg+xml"),
+        (header::CONTENT_SECURITY_POLICY, "default-src 'none'; style-src 'unsafe-inline'"),
+    ];
+    Ok((headers, bytes).into_response())
+}
