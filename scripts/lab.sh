@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The first command of the README: installs what is missing, builds the
-# trainer, and runs the project's main job. For now that is: oracle
-# demonstrations for both tasks and a rendered scene, under out/.
+# trainer, puts the shipped default runs (a trained stacking and kitting
+# policy) into runs/, writes oracle demonstrations and scenes into out/, and
+# opens the lab: the server on http://127.0.0.1:8080 (PORT=… to change),
+# serving the runs, the demonstrations folder demos/ and the web app.
 source "$(dirname "$0")/common.sh"
 cd "$(dirname "$0")/.."
 
@@ -9,10 +11,20 @@ ensure_toolchain
 log "building the trainer (release)"
 cargo build --release -q -p dqrm-trainer
 trainer=target/release/trainer
-mkdir -p out
-$trainer demos --task stack --n 100 --order arbitrary --out out/demos-stack.jsonl
-$trainer demos --task kitting --n 100 --order fixed --out out/demos-kitting.jsonl
+
+mkdir -p runs demos out
+for run in static/runs/*/; do
+  name=$(basename "$run")
+  [ -e "runs/$name" ] || { cp -r "$run" "runs/$name"; log "default run: runs/$name"; }
+done
+[ -s out/demos-stack.jsonl ] || $trainer demos --task stack --n 100 --order arbitrary --out out/demos-stack.jsonl
+[ -s out/demos-kitting.jsonl ] || $trainer demos --task kitting --n 100 --order fixed --out out/demos-kitting.jsonl
 $trainer render --task kitting --seed 3 --out out/scene-kitting.png
 $trainer render --task stack --seed 3 --out out/scene-stack.png
-$trainer replay out/demos-kitting.jsonl
-log "done: demonstrations and scenes are in out/; try '$trainer --help'"
+
+url=http://127.0.0.1:${PORT:-8080}
+log "opening the lab at $url (Ctrl-C stops it); try '$trainer --help'"
+if [ -n "${DISPLAY:-}${WAYLAND_DISPLAY:-}" ] && command -v xdg-open >/dev/null; then
+  (sleep 1 && xdg-open "$url" >/dev/null 2>&1) &
+fi
+exec $trainer serve --runs-dir runs --demos-dir demos --web-dir web/dist --bind "127.0.0.1:${PORT:-8080}"

@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
-# Trains the default checkpoints shipped in static/checkpoints/<task>/ with
-# the project's own training command, and keeps beside each its run config,
-# its reward machine and its evaluation. Each run evaluates (on test seeds
+# Trains the default runs shipped in static/runs/<task>__dqrm__0__default/
+# with the project's own training command. Each run evaluates (on test seeds
 # 0-19) and checkpoints at the same episodes; the checkpoint with the best of
-# those evaluations is kept, then measured on 100 other test seeds (20-119):
+# those evaluations is kept (the others and the optimizer state are left
+# out), `latest` names it, and eval.json measures it on 100 other test seeds
+# (20-119). The run's config, RM, metrics, plots and the kept checkpoint's
+# evaluation episodes ship with it, so the lab shows how it was trained.
 #   bash scripts/make-defaults.sh [stack|kitting]...   (default: both)
-# Settings per task are below; the run folders stay under out/default-runs/.
+# Training runs stay under out/default-runs/; REUSE=1 packages the runs
+# already there instead of training again.
 source "$(dirname "$0")/common.sh"
 cd "$(dirname "$0")/.."
 
@@ -18,21 +21,30 @@ declare -A settings=(
   [kitting]="--variant dqrm --seed 0 --demos 10 --batch-steps 1000 --eval-every 20 --checkpoint-every 20"
 )
 
-for task in "${@:-stack kitting}"; do
-  for t in $task; do
-    runs=out/default-runs/$t
+package() {  # package RUN TASK
+  local run=$1 t=$2
+  local ckpt step dest
+  ckpt=$($trainer eval --checkpoint "$run" --best --episodes 1 | sed -E 's/.*"checkpoint":"([^"]+)".*/\1/')
+  step=$(basename "$ckpt")
+  dest=static/runs/${t}__dqrm__0__default
+  rm -rf "$dest.tmp" && mkdir -p "$dest.tmp/checkpoints/$step" "$dest.tmp/episodes"
+  cp "$run"/{config.json,rm.json,metrics.jsonl} "$run"/*.svg "$dest.tmp/"
+  cp "$ckpt"/{checkpoint.json,model.bpk,config.json} "$dest.tmp/checkpoints/$step/"
+  cp "$run/episodes/eval-$step.jsonl" "$dest.tmp/episodes/"
+  echo "$step" > "$dest.tmp/latest"
+  rm -rf "$dest" && mv "$dest.tmp" "$dest"
+  $trainer eval --checkpoint "$dest" --first-seed 20 --episodes 100 > "$dest/eval.json.tmp"
+  mv "$dest/eval.json.tmp" "$dest/eval.json"
+  log "$dest ($step): $(cat "$dest/eval.json")"
+}
+
+for task in ${@:-stack kitting}; do
+  runs=out/default-runs/$task
+  if [ "${REUSE:-0}" != 1 ] || ! ls -d "$runs"/*/ >/dev/null 2>&1; then
     rm -rf "$runs"
-    log "training the default $t checkpoint: trainer train --task $t ${settings[$t]}"
+    log "training the default $task run: trainer train --task $task ${settings[$task]}"
     # shellcheck disable=SC2086
-    $trainer train --task "$t" ${settings[$t]} --runs-dir "$runs"
-    run=$(ls -d "$runs"/*/)
-    ckpt=$($trainer eval --checkpoint "$run" --best --episodes 1 | sed -E 's/.*"checkpoint":"([^"]+)".*/\1/')
-    dest=static/checkpoints/$t
-    rm -rf "$dest.tmp" && mkdir -p "$dest.tmp"
-    cp "$ckpt/checkpoint.json" "$ckpt/model.bpk" "$ckpt/config.json" "$run/rm.json" "$dest.tmp/"
-    rm -rf "$dest" && mv "$dest.tmp" "$dest"
-    $trainer eval --checkpoint "$dest" --first-seed 20 --episodes 100 > "$dest/eval.json.tmp"
-    mv "$dest/eval.json.tmp" "$dest/eval.json"
-    log "$dest: $(cat "$dest/eval.json")"
-  done
+    $trainer train --task "$task" ${settings[$task]} --runs-dir "$runs"
+  fi
+  package "$(ls -d "$runs"/*/ | head -1)" "$task"
 done

@@ -1,6 +1,6 @@
 //! Learning, asserted (issue 4): a fixed budget of DQRM batch steps on
 //! stacking reaches at least 80% greedy success on 20 held-out test seeds,
-//! and the default checkpoints shipped in `static/` still load into today's
+//! and the default runs shipped in `static/runs/` still load into today's
 //! network and reach the success recorded beside them.
 
 use std::path::{Path, PathBuf};
@@ -68,11 +68,11 @@ fn dqrm_learns_stacking_within_a_fixed_budget() {
 #[test]
 fn shipped_default_checkpoints_load_and_succeed() {
     for task in ["stack", "kitting"] {
-        let dir = repo().join("static/checkpoints").join(task);
+        let dir = repo().join("static/runs").join(format!("{task}__dqrm__0__default"));
         // Seeds 20-39: neither trained on nor used to choose the checkpoint.
         let success = eval_success(&dir, 20, 20);
         let recorded: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(dir.join("eval.json")).expect("eval.json beside the weights"),
+            &std::fs::read_to_string(dir.join("eval.json")).expect("eval.json in the default run"),
         )
         .expect("eval.json is JSON");
         let recorded = recorded["success_rate"].as_f64().expect("a recorded success rate");
