@@ -73,6 +73,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
     let mut progress = Progress::default();
     if resume {
         (net, optimizer, progress) = load_latest(run, &train_device, optimizer)?;
+        run.rewind_metrics(progress.batch_steps, progress.episodes)?;
         eprintln!("resuming at batch step {} (episode {})", progress.batch_steps, progress.episodes);
     }
     let mut target = (config.target_update_every > 0).then(|| net.valid());

@@ -65,6 +65,23 @@ impl RunDir {
         f.sync_data().with_context(|| format!("appending to {}", path.display()))
     }
 
+    /// Rewinds `metrics.jsonl` to a checkpoint before a resume: keeps the
+    /// complete records at or before its batch step and episode, and drops
+    /// what came after (the resumed run logs it again) and a last line a
+    /// crash cut short. Rewritten atomically.
+    pub fn rewind_metrics(&self, batch_steps: u64, episodes: u64) -> Result<()> {
+        let path = self.root.join(METRICS_FILE);
+        let Ok(text) = fs::read_to_string(&path) else { return Ok(()) };
+        let before = |l: &str| {
+            let Ok(v) = serde_json::from_str::<serde_json::Value>(l) else { return false };
+            let at = |k: &str| v.get(k).and_then(serde_json::Value::as_u64).unwrap_or(u64::MAX);
+            at("batch_step") <= batch_steps && at("episode") <= episodes
+        };
+        let complete = text.rsplit_once('\n').map_or("", |(lines, _)| lines);
+        let kept: String = complete.lines().filter(|l| before(l)).map(|l| format!("{l}\n")).collect();
+        write_atomic(&path, kept.as_bytes())
+    }
+
     pub fn write_episodes(&self, name: &str, episodes: &[Episode]) -> Result<()> {
         write_atomic(&self.root.join("episodes").join(name), to_jsonl(episodes).as_bytes())
     }
@@ -136,4 +153,28 @@ fn utc_stamp() -> String {
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
     format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rewinding_metrics_keeps_what_the_checkpoint_saw_and_drops_a_cut_line() {
+        let root = std::env::temp_dir().join(format!("dqrm-rewind-{}", std::process::id()));
+        fs::create_dir_all(&root).expect("temp folder");
+        let run = RunDir { root: root.clone() };
+        let lines = [
+            r#"{"batch_step":1,"episode":0,"losses/td":0.5}"#,
+            r#"{"batch_step":1,"episode":1,"charts/episode_return":-0.1}"#,
+            r#"{"batch_step":2,"episode":1,"losses/td":0.4}"#,
+            r#"{"batch_step":2,"episode":2,"charts/episode_return":0.0}"#,
+        ];
+        let text = format!("{}\n{{\"batch_step\":2,\"epi", lines.join("\n"));
+        fs::write(root.join(METRICS_FILE), text).expect("metrics");
+        run.rewind_metrics(1, 1).expect("rewind");
+        let kept = fs::read_to_string(root.join(METRICS_FILE)).expect("metrics");
+        assert_eq!(kept, format!("{}\n{}\n", lines[0], lines[1]));
+        let _ = fs::remove_dir_all(&root);
+    }
 }
