@@ -58,15 +58,7 @@ pub fn record(upload: &DemoUpload, physics: PhysicsConfig) -> Result<Episode, De
         if step.info.block_lost {
             return Err(DemoError::BlockLost { step: i + 1 });
         }
-        let record = EpisodeStep {
-            action,
-            features: step.features,
-            outcome: step.info.outcome,
-            q_value: None,
-            reward: None,
-            rm_state: None,
-        };
-        episode.push(&env, record);
+        episode.push(&env, EpisodeStep::of(action, step));
     }
     if !episode.success {
         let state = env.features().describe(env.spec().propositions);

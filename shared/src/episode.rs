@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Resolution;
-use crate::env::{Action, Env, EnvConfig};
+use crate::env::{Action, Env, EnvConfig, Step};
 use crate::features::FeatureSet;
 use crate::policy::Policy;
 use crate::seeds::MAX_SEED;
@@ -42,6 +42,21 @@ pub struct EpisodeStep {
     pub reward: Option<f32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rm_state: Option<u32>,
+}
+
+impl EpisodeStep {
+    /// The record of `action` and what the world did, without an agent's
+    /// Q value, reward or RM state.
+    pub fn of(action: Action, step: Step) -> Self {
+        Self {
+            action,
+            features: step.features,
+            outcome: step.info.outcome,
+            q_value: None,
+            reward: None,
+            rm_state: None,
+        }
+    }
 }
 
 /// One episode.
@@ -193,15 +208,7 @@ pub fn rollout(env: &mut Env, policy: &mut dyn Policy, seed: u64, source: Source
             // A policy that proposes an impossible action ends its episode.
             Err(_) => break,
         };
-        let record = EpisodeStep {
-            action,
-            features: step.features,
-            outcome: step.info.outcome,
-            q_value: None,
-            reward: None,
-            rm_state: None,
-        };
-        episode.push(env, record);
+        episode.push(env, EpisodeStep::of(action, step));
     }
     episode
 }

@@ -43,14 +43,8 @@ pub fn evaluate(agent: &Agent, config: EnvConfig, seeds: Range<u64>, checkpoint:
                 dqrm_shared::rm::RmState::Known(i) => Some(i),
                 dqrm_shared::rm::RmState::Unseen => None,
             };
-            let record = EpisodeStep {
-                action,
-                features: step.features,
-                outcome: step.info.outcome,
-                q_value: Some(q),
-                reward: Some(reward),
-                rm_state,
-            };
+            let record =
+                EpisodeStep { q_value: Some(q), reward: Some(reward), rm_state, ..EpisodeStep::of(action, step) };
             episode.push(&env, record);
             u = next;
         }
