@@ -14,7 +14,11 @@ cargo fmt --all -- --check
 log "cargo clippy -D warnings (with --features gpu)"
 cargo clippy --workspace --all-targets --features dqrm-trainer/gpu -q -- -D warnings
 log "building shared for wasm32-unknown-unknown (and the hash-check module)"
-cargo build -q -p dqrm-shared -p dqrm-wasm-golden --target wasm32-unknown-unknown --target-dir target/wasm
+# Dependencies at opt-level 1 (not the dev profile's 3): the build takes half
+# the time, the 40 hashed episodes still run in about a second, and the
+# hashes cannot differ (Rust never reorders float arithmetic).
+cargo build -q -p dqrm-shared -p dqrm-wasm-golden --target wasm32-unknown-unknown --target-dir target/wasm \
+  --config 'profile.dev.package."*".opt-level=1'
 log "cargo test"
 cargo test --workspace -q 2>&1 | tee target/test.log
 passed=$(grep -Eo '[0-9]+ passed' target/test.log | awk '{s+=$1} END {print s+0}')
