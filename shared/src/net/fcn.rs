@@ -94,9 +94,9 @@ fn conv_init(cin: usize, cout: usize, k: usize, stride: usize, init: Initializer
 /// shortcut) initialised to zero, so a fresh network says Q = 0 at every
 /// pixel. Under the paper's shaping Q* = 0 for every optimal action, so the
 /// first TD targets `r + γ·max Q(s')` are already the true ones; a random
-/// output layer instead starts with spatial noise of unit size whose max
-/// over thousands of pixels inflates every target, ~10× the reward gaps
-/// (≈0.07) the network has to learn. Gradients still reach the body from
+/// output layer instead starts with spatial noise whose max over thousands
+/// of pixels inflates every target, while the reward gaps the network has
+/// to learn are ≈0.07 (docs/RESULTS.md). Gradients still reach the body from
 /// the first update on (the zeroed layer's own gradient is not zero).
 fn zero_output(mut head: Vec<Block>, device: &Device) -> Vec<Block> {
     let last = head.last_mut().expect("a stage has at least one block");

@@ -11,7 +11,7 @@ use crate::train::agent::Agent;
 use crate::train::config::TrainConfig;
 use crate::train::eval::evaluate;
 use crate::train::run::{select_device, train};
-use crate::train::rundir::{read_checkpoint, RunDir, RM_FILE};
+use crate::train::rundir::{checkpoint_name, read_checkpoint, RunDir, CONFIG_FILE, LATEST_FILE, RM_FILE};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -105,7 +105,7 @@ pub struct EvalArgs {
 
 /// The checkpoint folder and its run folder, from either.
 pub fn checkpoint_dirs(path: &std::path::Path) -> Result<(PathBuf, PathBuf)> {
-    if path.join("latest").is_file() {
+    if path.join(LATEST_FILE).is_file() {
         let run = RunDir::open(path)?;
         let dir = run.latest()?.context("the run has no checkpoint yet")?;
         Ok((dir, path.to_path_buf()))
@@ -146,7 +146,7 @@ fn best_checkpoint(run: &std::path::Path) -> Result<PathBuf> {
         _ => Some((step, s)),
     });
     let (step, success) = best.context("the run has no evaluation yet")?;
-    let dir = run.root.join("checkpoints").join(format!("step-{step}"));
+    let dir = run.checkpoints().join(checkpoint_name(step as u64));
     if !dir.is_dir() {
         bail!(
             "the best evaluation ({:.0}% at batch step {step}) has no checkpoint; train with --checkpoint-every equal to --eval-every",
@@ -171,5 +171,16 @@ pub fn load_agent(dir: &std::path::Path, run_root: &std::path::Path, device: &st
     if meta.input.rm_states != 0 && meta.input.rm_states != rm.len() {
         bail!("the checkpoint expects {} RM states but {} has {}", meta.input.rm_states, rm_path.display(), rm.len());
     }
-    Ok(Agent { net, spec: meta.input, rm, scheme: meta.scheme, mask_invalid: false, device })
+    // The run's config beside the checkpoint says whether it was trained
+    // (and so is evaluated) with invalid primitives masked.
+    let config_path = dir.join(CONFIG_FILE);
+    let mask_invalid = match std::fs::read_to_string(&config_path) {
+        Ok(text) => {
+            serde_json::from_str::<TrainConfig>(&text)
+                .with_context(|| format!("{} is not a valid run config", config_path.display()))?
+                .mask_invalid
+        }
+        Err(_) => false,
+    };
+    Ok(Agent { net, spec: meta.input, rm, scheme: meta.scheme, mask_invalid, device })
 }

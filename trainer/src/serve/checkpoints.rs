@@ -19,7 +19,7 @@ use super::error::{ApiResult, Failure};
 use super::extract::ApiPath;
 use super::runs::open_run;
 use super::{blocking, Lab};
-use crate::train::rundir::RunDir;
+use crate::train::rundir::{is_checkpoint_name, RunDir};
 
 const IMMUTABLE: &str = "public, max-age=31536000, immutable";
 
@@ -32,7 +32,7 @@ pub fn routes() -> Router<Arc<Lab>> {
 /// The published checkpoints of `run` (folders `step-<n>` whose description
 /// parses), by batch steps.
 pub fn list_in(run: &RunDir) -> anyhow::Result<Vec<CheckpointSummary>> {
-    let dir = run.root.join("checkpoints");
+    let dir = run.checkpoints();
     let entries = match fs::read_dir(&dir) {
         Ok(entries) => entries,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(vec![]),
@@ -61,10 +61,6 @@ pub fn list_in(run: &RunDir) -> anyhow::Result<Vec<CheckpointSummary>> {
     Ok(out)
 }
 
-fn is_checkpoint_name(name: &str) -> bool {
-    name.strip_prefix("step-").is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
-}
-
 async fn list(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> ApiResult<Json<CheckpointList>> {
     blocking(move || {
         let run = open_run(&lab, &name)?;
@@ -89,7 +85,7 @@ async fn download(
     }
     let if_none_match = headers.get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok()).map(str::to_string);
     blocking(move || {
-        let dir = open_run(&lab, &run)?.root.join("checkpoints").join(&name);
+        let dir = open_run(&lab, &run)?.checkpoints().join(&name);
         let meta_bytes = fs::read(dir.join(META_FILE))
             .map_err(|_| Failure::not_found(format!("run {run:?} has no checkpoint {name:?}")))?;
         let meta = std::str::from_utf8(&meta_bytes)

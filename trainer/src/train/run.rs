@@ -19,7 +19,7 @@ use super::agent::Agent;
 use super::buffer::{sample_even, ReplayBuffer, Transition};
 use super::config::TrainConfig;
 use super::eval::{evaluate, EvalResult};
-use super::rundir::{read_checkpoint, RunDir, CONFIG_FILE, OPTIMIZER_FILE, RM_FILE};
+use super::rundir::{checkpoint_name, read_checkpoint, RunDir, CONFIG_FILE, OPTIMIZER_FILE, RM_FILE};
 use super::step::{train_step, Batch, StepConfig};
 use crate::progress::bar;
 
@@ -183,7 +183,7 @@ fn eval_and_log(
     p: &Progress,
     started: Instant,
 ) -> Result<EvalResult> {
-    let name = format!("step-{}", p.batch_steps);
+    let name = checkpoint_name(p.batch_steps);
     let (result, episodes) = evaluate(agent, env_config, 0..config.eval_episodes, &name);
     run.write_episodes(&format!("eval-{name}.jsonl"), &episodes)?;
     run.append_metrics(&json!({

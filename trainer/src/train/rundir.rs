@@ -21,6 +21,18 @@ pub const RM_FILE: &str = "rm.json";
 pub const METRICS_FILE: &str = "metrics.jsonl";
 pub const LATEST_FILE: &str = "latest";
 pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
+pub const CHECKPOINTS_DIR: &str = "checkpoints";
+
+/// The folder name of the checkpoint saved at `batch_steps`.
+pub fn checkpoint_name(batch_steps: u64) -> String {
+    format!("step-{batch_steps}")
+}
+
+/// Whether `name` is a checkpoint folder's name (`step-<batch steps>`); a
+/// folder being written (`.step-<n>.<pid>.tmp`) is not.
+pub fn is_checkpoint_name(name: &str) -> bool {
+    name.strip_prefix("step-").is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+}
 
 pub struct RunDir {
     pub root: PathBuf,
@@ -34,7 +46,7 @@ impl RunDir {
         if root.exists() {
             bail!("{} already exists", root.display());
         }
-        fs::create_dir_all(root.join("checkpoints")).with_context(|| format!("creating {}", root.display()))?;
+        fs::create_dir_all(root.join(CHECKPOINTS_DIR)).with_context(|| format!("creating {}", root.display()))?;
         fs::create_dir_all(root.join("episodes"))?;
         Ok(Self { root })
     }
@@ -45,6 +57,11 @@ impl RunDir {
             bail!("{} is not a run folder (no {CONFIG_FILE})", root.display());
         }
         Ok(Self { root: root.to_path_buf() })
+    }
+
+    /// The folder of the checkpoint folders.
+    pub fn checkpoints(&self) -> PathBuf {
+        self.root.join(CHECKPOINTS_DIR)
     }
 
     pub fn write_json(&self, name: &str, json: &str) -> Result<()> {
@@ -95,8 +112,8 @@ impl RunDir {
         optimizer: &[u8],
         config: &TrainConfig,
     ) -> Result<String> {
-        let name = format!("step-{}", meta.batch_steps);
-        let dir = self.root.join("checkpoints");
+        let name = checkpoint_name(meta.batch_steps);
+        let dir = self.checkpoints();
         let final_dir = dir.join(&name);
         if !final_dir.exists() {
             let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
@@ -119,7 +136,7 @@ impl RunDir {
             return Ok(None);
         }
         let name = fs::read_to_string(&path)?.trim().to_string();
-        let dir = self.root.join("checkpoints").join(&name);
+        let dir = self.checkpoints().join(&name);
         if name.is_empty() || name.contains(['/', '\\']) || !dir.is_dir() {
             bail!("{} names {name:?}, which is not a checkpoint of this run", path.display());
         }
