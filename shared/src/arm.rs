@@ -74,6 +74,18 @@ pub fn forward(q: &Joints) -> (Vector3<f64>, Vector3<f64>) {
     (flange + axis * TOOL_LENGTH, axis)
 }
 
+/// The origins of the DH frames (base … flange) and the tool tip, for
+/// drawing the arm: consecutive points are joined by links.
+pub fn joint_points(q: &Joints) -> [Vector3<f64>; 8] {
+    let f = frames(q);
+    let mut out = [Vector3::zeros(); 8];
+    for (p, m) in out.iter_mut().zip(&f) {
+        *p = Vector3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]);
+    }
+    out[7] = forward(q).0;
+    out
+}
+
 /// Errors of the arm.
 #[derive(Debug, Clone, PartialEq, thiserror::Error, Serialize, Deserialize)]
 pub enum ArmError {

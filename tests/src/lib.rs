@@ -1,7 +1,10 @@
 //! End-to-end tests of DQRM Lab live in `tests/`; this library holds their
-//! shared helpers.
+//! shared helpers: the workspace's paths and a WebDriver client for the
+//! browser tests.
 
 use std::path::PathBuf;
+
+pub mod webdriver;
 
 /// The workspace root.
 pub fn workspace_root() -> PathBuf {

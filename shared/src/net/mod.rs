@@ -11,6 +11,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::Resolution;
 use crate::env::{Action, Primitive};
+use crate::rm::{RewardMachine, RewardScheme, RmState};
+use crate::world::BlockColour;
 pub use fcn::{Fcn, FcnConfig};
 pub use input::InputSpec;
 
@@ -58,6 +60,22 @@ impl std::str::FromStr for NetPreset {
             _ => Err(format!("unknown preset {s:?}; use paper or cpu")),
         }
     }
+}
+
+/// The network input of an observation (RGB bytes, held block) in RM state
+/// `u`, as a policy trained with `scheme` and `rm` sees it: the one encoding
+/// the trainer and the browser share.
+pub fn encode_state(
+    spec: &InputSpec,
+    scheme: RewardScheme,
+    rm: &RewardMachine,
+    rgb: &[u8],
+    held: Option<BlockColour>,
+    u: RmState,
+) -> Vec<f32> {
+    let mut x = Vec::with_capacity(spec.len());
+    spec.encode_rgb(rgb, held, &scheme.one_hot(rm, u), &mut x);
+    x
 }
 
 /// The two networks: one pick heatmap, one place heatmap.
@@ -118,6 +136,17 @@ impl Heatmaps {
         let (primitive, i, q) = if pick_wins { (Primitive::Pick, pi, pq) } else { (Primitive::Place, qi, qq) };
         let w = self.resolution.width as usize;
         (Action { primitive, u: (i % w) as u32, v: (i / w) as u32 }, q)
+    }
+
+    /// The greedy action of a policy that, with `mask_invalid`, only picks
+    /// with an empty gripper and only places while `holding` (the trainer's
+    /// `--mask-invalid`); without it, [`Heatmaps::greedy`].
+    pub fn greedy_masked(&self, mask_invalid: bool, holding: bool) -> (Action, f32) {
+        if mask_invalid {
+            self.greedy_among(!holding, holding)
+        } else {
+            self.greedy()
+        }
     }
 
     /// The Q value of `action`.

@@ -4,7 +4,7 @@
 
 use burn::prelude::*;
 use dqrm_shared::env::{Action, Env, Primitive};
-use dqrm_shared::net::{Heatmaps, InputSpec, PickPlaceNet};
+use dqrm_shared::net::{encode_state, Heatmaps, InputSpec, PickPlaceNet};
 use dqrm_shared::policy::Policy;
 use dqrm_shared::rm::{RewardMachine, RewardScheme, RmState};
 use dqrm_shared::world::BlockColour;
@@ -24,9 +24,7 @@ pub struct Agent {
 impl Agent {
     /// The encoded input of an observation in RM state `u`.
     pub fn input(&self, rgb: &[u8], held: Option<BlockColour>, u: RmState) -> Vec<f32> {
-        let mut x = Vec::with_capacity(self.spec.len());
-        self.spec.encode_rgb(rgb, held, &self.scheme.one_hot(&self.rm, u), &mut x);
-        x
+        encode_state(&self.spec, self.scheme, &self.rm, rgb, held, u)
     }
 
     /// The RM state of the environment's current abstract state.
@@ -41,13 +39,7 @@ impl Agent {
 
     /// The greedy action and its Q.
     pub fn greedy(&self, env: &Env) -> (Action, f32) {
-        let heatmaps = self.heatmaps(env);
-        if self.mask_invalid {
-            let holding = env.world().held().is_some();
-            heatmaps.greedy_among(!holding, holding)
-        } else {
-            heatmaps.greedy()
-        }
+        self.heatmaps(env).greedy_masked(self.mask_invalid, env.world().held().is_some())
     }
 
     /// ε-greedy: a uniform random primitive at a uniform random pixel with
