@@ -28,3 +28,35 @@ ensure_toolchain() {
 ensure_node() {
   command -v node >/dev/null || apt_install nodejs
 }
+
+# The web app's build tools, pinned: trunk 0.22 needs a newer rustc, and
+# wasm-bindgen-cli must equal the wasm-bindgen crate in Cargo.lock.
+TRUNK_VERSION=0.21.14
+WASM_BINDGEN_VERSION=0.2.130
+
+cargo_install() {
+  # cargo_install CRATE VERSION BINARY [--locked]: installs unless BINARY
+  # already reports VERSION. Without trunk's fat LTO (minutes of linking on
+  # two cores for a tool whose speed does not matter here).
+  local crate=$1 version=$2 bin=$3; shift 3
+  if command -v "$bin" >/dev/null && "$bin" --version 2>/dev/null | grep -q "$version"; then return 0; fi
+  log "installing $crate $version (cargo install, a few minutes the first time)"
+  CARGO_PROFILE_RELEASE_LTO=false CARGO_PROFILE_RELEASE_CODEGEN_UNITS=16 \
+    cargo install -q "$crate" --version "$version" "$@"
+}
+
+ensure_web_tools() {
+  cargo_install trunk "$TRUNK_VERSION" trunk --locked
+  cargo_install wasm-bindgen-cli "$WASM_BINDGEN_VERSION" wasm-bindgen
+}
+
+ensure_browser() {
+  apt_install chromium chromium-driver
+}
+
+build_web() {
+  # The browser app into web/dist, in release (the heatmaps' speed depends
+  # on it), in its own target folder.
+  log "building the web app (trunk build --release)"
+  (cd web && CARGO_TARGET_DIR=../target/wasm trunk build --release)
+}

@@ -14,10 +14,10 @@ const SEEDS: u64 = 20;
 #[test]
 fn wasm_and_native_state_hashes_agree_on_20_episodes_per_task() {
     let root = workspace_root();
-    let wasm = root.join("target/wasm/wasm32-unknown-unknown/debug/dqrm_wasm_golden.wasm");
+    let wasm = root.join("target/wasm/wasm32-unknown-unknown/release/dqrm_wasm_golden.wasm");
     assert!(
         wasm.exists(),
-        "{} is missing: build it with `cargo build -p dqrm-wasm-golden --target wasm32-unknown-unknown \
+        "{} is missing: build it with `cargo build --release -p dqrm-wasm-golden --target wasm32-unknown-unknown \
          --target-dir target/wasm` (scripts/test.sh does this before the tests)",
         wasm.display()
     );

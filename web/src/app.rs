@@ -244,8 +244,12 @@ impl App {
         self.heat.as_ref().filter(|h| h.key == self.heat_key())
     }
 
-    /// The policy's greedy action here, once its heatmaps are in.
+    /// The policy's greedy action here, once its heatmaps are in (none
+    /// once the episode is over).
     pub fn greedy(&self) -> Option<(Action, f32)> {
+        if self.timeline.env().is_done() {
+            return None;
+        }
         let (policy, heat) = (self.policy.as_ref()?, self.current_heat()?);
         Some(policy.greedy(&heat.heatmaps, self.timeline.env()))
     }

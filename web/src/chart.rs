@@ -23,7 +23,8 @@ pub fn line_chart(title: &str, points: &[(f64, f64)], y_range: Option<(f64, f64)
     let _ = write!(s, r#"<text x="{PAD_L}" y="15" class="chart-title">{}</text>"#, escape(title));
     let finite: Vec<(f64, f64)> = points.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite()).collect();
     if finite.is_empty() {
-        let _ = write!(s, r#"<text x="{}" y="{}" class="chart-empty">no data yet</text></svg>"#, W / 2.0 - 30.0, H / 2.0);
+        let _ =
+            write!(s, r#"<text x="{}" y="{}" class="chart-empty">no data yet</text></svg>"#, W / 2.0 - 30.0, H / 2.0);
         return s;
     }
     let (x0, x1) = span(finite.iter().map(|p| p.0));
@@ -37,7 +38,12 @@ pub fn line_chart(title: &str, points: &[(f64, f64)], y_range: Option<(f64, f64)
         H - PAD_T - PAD_B
     );
     for (y, anchor) in [(y0, H - PAD_B), (y1, PAD_T + 8.0)] {
-        let _ = write!(s, r#"<text x="{}" y="{anchor}" class="chart-tick" text-anchor="end">{}</text>"#, PAD_L - 4.0, tick(y));
+        let _ = write!(
+            s,
+            r#"<text x="{}" y="{anchor}" class="chart-tick" text-anchor="end">{}</text>"#,
+            PAD_L - 4.0,
+            tick(y)
+        );
     }
     for (x, anchor) in [(x0, "start"), (x1, "end")] {
         let _ = write!(

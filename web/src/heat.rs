@@ -72,11 +72,12 @@ pub fn rgba(rgb: &[u8]) -> Vec<u8> {
 /// A horizontal legend `width` pixels wide: viridis from the low to the
 /// high end, RGBA, one row.
 pub fn legend(width: usize) -> Vec<u8> {
-    (0..width).flat_map(|x| {
-        let [r, g, b] = viridis(x as f32 / (width.max(2) - 1) as f32);
-        [r, g, b, 255]
-    })
-    .collect()
+    (0..width)
+        .flat_map(|x| {
+            let [r, g, b] = viridis(x as f32 / (width.max(2) - 1) as f32);
+            [r, g, b, 255]
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -45,7 +45,8 @@ pub fn rm_svg(rm: &RewardMachine, current: Option<RmState>) -> String {
         let ((ax, ay), (bx, by)) = (xy(a), xy(b));
         let (x1, y1, x2, y2) = (ax + NODE_W, ay + NODE_H / 2.0, bx, by + NODE_H / 2.0);
         let (x1, x2) = if bx < ax + NODE_W { (ax + NODE_W / 2.0, bx + NODE_W / 2.0) } else { (x1, x2) };
-        let _ = write!(s, r#"<line x1="{x1}" y1="{y1}" x2="{x2}" y2="{y2}" class="rm-edge" marker-end="url(#arrow)"/>"#);
+        let _ =
+            write!(s, r#"<line x1="{x1}" y1="{y1}" x2="{x2}" y2="{y2}" class="rm-edge" marker-end="url(#arrow)"/>"#);
     }
     let propositions = rm.task.spec().propositions;
     for (i, state) in rm.states.iter().enumerate() {
@@ -107,7 +108,8 @@ mod tests {
                 let config = EnvConfig::paper(TaskKind::Stack).with_resolution(Resolution::SMALL);
                 let mut env = Env::new(config, seed);
                 let mut oracle = (TaskKind::Stack.spec().oracle)(OracleOrder::Arbitrary, seed);
-                rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order: OracleOrder::Arbitrary }).abstract_demo()
+                rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order: OracleOrder::Arbitrary })
+                    .abstract_demo()
             })
             .collect();
         RewardMachine::from_demonstrations(TaskKind::Stack, PAPER_GAMMA, &demos)

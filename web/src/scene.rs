@@ -6,7 +6,7 @@
 use dqrm_shared::arm::{self, Joints, Trajectory};
 use dqrm_shared::env::Env;
 use dqrm_shared::render::RenderBox;
-use dqrm_shared::scene::{Rgb, BLOCK_HALF};
+use dqrm_shared::scene::{Rgb, BLOCK_HALF, FLOOR_RGB, TABLE_THICKNESS};
 use dqrm_shared::world::{static_boxes, BlockState};
 use nalgebra::{Unit, UnitQuaternion, Vector3};
 
@@ -19,6 +19,14 @@ const CUP_ON_RGB: Rgb = [0.20, 0.65, 0.30];
 const LINK_HALF: f32 = 0.025;
 /// The base pedestal under the arm.
 const BASE_HALF: [f32; 3] = [0.06, 0.06, 0.045];
+/// The floor the table and the arm stand on (the agent's camera sees only
+/// the table): its top is the table slab's underside.
+const FLOOR: RenderBox = RenderBox {
+    centre: [0.3, 0.0, -TABLE_THICKNESS - 0.01],
+    axes: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+    half: [1.5, 1.5, 0.01],
+    rgb: FLOOR_RGB,
+};
 
 /// The arm's pose and whether the suction holds.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -69,7 +77,8 @@ fn link(a: Vector3<f64>, b: Vector3<f64>, half: f32, rgb: Rgb) -> Option<RenderB
     }
     let z = Unit::new_normalize(d);
     let rot = UnitQuaternion::rotation_between_axis(&Vector3::z_axis(), &z).unwrap_or_else(|| {
-        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f32::consts::PI) // d is -z
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f32::consts::PI)
+        // d is -z
     });
     let m = rot.to_rotation_matrix();
     let axes = std::array::from_fn(|i| {
@@ -109,7 +118,8 @@ fn held_box(block: &BlockState, pose: ArmPose) -> RenderBox {
 /// on the table, and a held block under the cup.
 pub fn scene_boxes(env: &Env, pose: ArmPose) -> Vec<RenderBox> {
     let world = env.world();
-    let mut boxes = static_boxes(world.layout());
+    let mut boxes = vec![FLOOR];
+    boxes.extend(static_boxes(world.layout()));
     boxes.extend(world.block_boxes());
     boxes.extend(world.blocks().iter().filter(|b| b.held).map(|b| held_box(b, pose)));
     boxes.extend(arm_boxes(pose));

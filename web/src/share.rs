@@ -54,9 +54,8 @@ impl SharedState {
         let seed_s = get("seed")?;
         let seed = seed_s.parse().map_err(|e: std::num::ParseIntError| invalid("seed", seed_s, e.to_string()))?;
         let res_s = get("res")?;
-        let resolution = res_s.parse().map_err(|e: dqrm_shared::camera::ResolutionError| {
-            invalid("res", res_s, e.to_string())
-        })?;
+        let resolution =
+            res_s.parse().map_err(|e: dqrm_shared::camera::ResolutionError| invalid("res", res_s, e.to_string()))?;
         let actions_s = get("a").unwrap_or("");
         let actions = actions_s
             .split(',')

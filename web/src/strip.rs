@@ -49,7 +49,8 @@ pub fn compose(rows: &[StripRow], res: Resolution, scale: usize) -> Picture {
     let (tw, th) = (res.width as usize * scale, res.height as usize * scale);
     let tiles = if rows.iter().any(|r| r.heat.is_some()) { 3 } else { 1 };
     let mut pic = Picture::blank(tiles * tw + (tiles + 1) * GAP, rows.len() * (th + GAP) + GAP);
-    let all: Vec<f32> = rows.iter().filter_map(|r| r.heat.as_ref()).flat_map(|(p, l)| p.iter().chain(l)).copied().collect();
+    let all: Vec<f32> =
+        rows.iter().filter_map(|r| r.heat.as_ref()).flat_map(|(p, l)| p.iter().chain(l)).copied().collect();
     let r = heat::range(&all);
     for (i, row) in rows.iter().enumerate() {
         let y = GAP + i * (th + GAP);
@@ -85,6 +86,8 @@ mod tests {
         // The place heatmap holds the episode's maximum: the brightest colour.
         let place = at(GAP + 2 * (32 + GAP), GAP);
         let top = heat::viridis(1.0);
-        assert!((0..3).all(|k| (i32::from(place[k]) - (0.75 * f32::from(top[k]) + 0.25 * 10.0).round() as i32).abs() <= 1));
+        assert!(
+            (0..3).all(|k| (i32::from(place[k]) - (0.75 * f32::from(top[k]) + 0.25 * 10.0).round() as i32).abs() <= 1)
+        );
     }
 }

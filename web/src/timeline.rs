@@ -57,7 +57,9 @@ impl Timeline {
             let taken = timeline.env.step(recorded.action);
             let taken = taken.map_err(|e| ReplayError::Action { step, message: e.to_string() })?;
             if taken.features != recorded.features {
-                return Err(ReplayError::Features { step, recorded: recorded.features, replayed: taken.features }.into());
+                return Err(
+                    ReplayError::Features { step, recorded: recorded.features, replayed: taken.features }.into()
+                );
             }
             timeline.push(TimelineStep { record: recorded.clone(), info: taken.info });
         }

@@ -60,7 +60,10 @@ impl OrbitCamera {
         let target = Vector3::from(WORKSPACE_CENTRE);
         match preset {
             Preset::Top => Self { target, yaw: 0.0, pitch: MAX_PITCH, distance: 0.75, follow: false },
-            Preset::Front => Self { target, yaw: 0.0, pitch: 0.45, distance: 1.3, follow: false },
+            Preset::Front => {
+                let target = Vector3::new(0.3, 0.0, 0.15);
+                Self { target, yaw: 0.35, pitch: 0.42, distance: 1.25, follow: false }
+            }
             Preset::Follow => Self { target, yaw: 0.6, pitch: 0.5, distance: 0.6, follow: true },
         }
     }

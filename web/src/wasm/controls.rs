@@ -184,10 +184,12 @@ pub fn advance(lab: &Shared, now: f64) {
             app.seek(k + 1, now)
         });
     } else if lab.autoplay_policy.get() && live {
-        let done = lab.app.borrow().timeline.env().is_done();
-        if done {
-            lab.autoplay_policy.set(false);
-        } else if lab.app.borrow().greedy().is_some() && greedy_step(lab).is_err() {
+        let (done, ready) = {
+            let app = lab.app.borrow();
+            (app.timeline.env().is_done(), app.greedy().is_some())
+        };
+        // Stop at the end of the episode, or when the policy cannot act.
+        if done || (ready && greedy_step(lab).is_err()) {
             lab.autoplay_policy.set(false);
         }
     }

@@ -15,9 +15,11 @@ use crate::{chart, heat, rmview};
 /// Frames between fps readouts.
 const FPS_WINDOW: usize = 60;
 
+type FrameCallback = Closure<dyn FnMut(f64)>;
+
 /// Renders the 3D view on every animation frame, and plays the timeline.
 pub fn start_frame_loop(lab: &Shared) {
-    let f: Rc<RefCell<Option<Closure<dyn FnMut(f64)>>>> = Rc::default();
+    let f: Rc<RefCell<Option<FrameCallback>>> = Rc::default();
     let g = f.clone();
     let lab = lab.clone();
     *g.borrow_mut() = Some(Closure::new(move |_t: f64| {
@@ -45,7 +47,7 @@ fn frame(lab: &Shared) {
         times.clear();
         dom::set_attr("scene", "data-fps", &format!("{fps:.1}"));
     }
-    if n == 1 || n % 30 == 0 {
+    if n == 1 || n.is_multiple_of(30) {
         dom::set_attr("scene", "data-frames", &n.to_string());
     }
     if n == 2 {
@@ -73,7 +75,8 @@ pub fn render_scene(lab: &Shared, now: f64) {
     }
     let (w, h) = gpu.size();
     let view_proj = app.camera.view_proj(w as f32 / h as f32);
-    if let Err(e) = gpu.render(&app.boxes(now), &view_proj) {
+    let eye = app.camera.eye();
+    if let Err(e) = gpu.render(&app.boxes(now), &view_proj, [eye.x, eye.y, eye.z]) {
         dom::show_error(&e);
     }
 }
@@ -172,7 +175,10 @@ pub fn draw_heat(lab: &Shared) {
     }
     let legend = dom::canvas("legend");
     let _ = dom::put_rgba(&legend, &heat::legend(256), 256, 1);
-    dom::set_text("legend-range", &format!("Q {:.3} … {:.3} · forward pass {:.1} ms in the worker", scale.0, scale.1, h.ms));
+    dom::set_text(
+        "legend-range",
+        &format!("Q {:.3} … {:.3} · forward pass {:.1} ms in the worker", scale.0, scale.1, h.ms),
+    );
 }
 
 /// The RM graph with the current state.
@@ -181,7 +187,10 @@ pub fn draw_rm(lab: &Shared) {
     match app.rm_view() {
         Some((rm, u, caption)) => {
             dom::set_html("rm-graph", &rmview::rm_svg(&rm, Some(u)));
-            dom::set_text("rm-caption", &format!("· {caption} ({} states, {} demonstrations)", rm.len(), rm.demonstrations));
+            dom::set_text(
+                "rm-caption",
+                &format!("· {caption} ({} states, {} demonstrations)", rm.len(), rm.demonstrations),
+            );
         }
         None => {
             dom::set_html(
@@ -195,6 +204,9 @@ pub fn draw_rm(lab: &Shared) {
 
 /// The training curves of the selected run.
 pub fn draw_charts(lab: &Shared) {
-    dom::set_html("chart-success", &chart::line_chart("greedy success rate vs batch steps", &lab.success.borrow(), Some((0.0, 1.0))));
+    dom::set_html(
+        "chart-success",
+        &chart::line_chart("greedy success rate vs batch steps", &lab.success.borrow(), Some((0.0, 1.0))),
+    );
     dom::set_html("chart-loss", &chart::line_chart("TD loss vs batch steps", &lab.loss.borrow(), None));
 }

@@ -9,7 +9,7 @@ use web_sys::HtmlCanvasElement;
 use wgpu::util::DeviceExt;
 
 const SHADER: &str = r#"
-struct Uniforms { view_proj: mat4x4<f32>, light: vec4<f32> };
+struct Uniforms { view_proj: mat4x4<f32>, light: vec4<f32>, eye: vec4<f32> };
 @group(0) @binding(0) var<uniform> u: Uniforms;
 
 struct VIn {
@@ -17,7 +17,10 @@ struct VIn {
   @location(2) ax: vec4<f32>, @location(3) ay: vec4<f32>, @location(4) az: vec4<f32>,
   @location(5) centre: vec4<f32>, @location(6) colour: vec4<f32>,
 };
-struct VOut { @builtin(position) clip: vec4<f32>, @location(0) normal: vec3<f32>, @location(1) colour: vec3<f32> };
+struct VOut {
+  @builtin(position) clip: vec4<f32>, @location(0) normal: vec3<f32>, @location(1) colour: vec3<f32>,
+  @location(2) world: vec3<f32>,
+};
 
 @vertex fn vs(v: VIn) -> VOut {
   let world = v.centre.xyz + v.ax.xyz * v.pos.x + v.ay.xyz * v.pos.y + v.az.xyz * v.pos.z;
@@ -26,12 +29,20 @@ struct VOut { @builtin(position) clip: vec4<f32>, @location(0) normal: vec3<f32>
   o.clip = u.view_proj * vec4<f32>(world, 1.0);
   o.normal = n;
   o.colour = v.colour.rgb;
+  o.world = world;
   return o;
 }
 
 @fragment fn fs(i: VOut) -> @location(0) vec4<f32> {
-  let diffuse = max(dot(normalize(i.normal), normalize(u.light.xyz)), 0.0);
-  return vec4<f32>(i.colour * (0.45 + 0.55 * diffuse), 1.0);
+  let n = normalize(i.normal);
+  let l = normalize(u.light.xyz);
+  let diffuse = max(dot(n, l), 0.0);
+  let h = normalize(l + normalize(u.eye.xyz - i.world));
+  let specular = 0.15 * pow(max(dot(n, h), 0.0), 24.0);
+  let lit = i.colour * (0.42 + 0.58 * diffuse) + vec3<f32>(specular);
+  // Distance fog towards the background, so depth reads at a glance.
+  let fog = clamp((distance(u.eye.xyz, i.world) - 0.8) / 3.0, 0.0, 0.6);
+  return vec4<f32>(mix(lit, vec3<f32>(0.05, 0.055, 0.065), fog), 1.0);
 }
 "#;
 
@@ -71,10 +82,7 @@ impl Gpu {
         let surface = instance
             .create_surface(wgpu::SurfaceTarget::Canvas(canvas))
             .map_err(|e| format!("the 3D view cannot use this canvas: {e}"))?;
-        let options = wgpu::RequestAdapterOptions {
-            compatible_surface: Some(&surface),
-            ..Default::default()
-        };
+        let options = wgpu::RequestAdapterOptions { compatible_surface: Some(&surface), ..Default::default() };
         let adapter = instance
             .request_adapter(&options)
             .await
@@ -102,7 +110,7 @@ impl Gpu {
         });
         let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("uniforms"),
-            size: 80,
+            size: 96,
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -146,13 +154,14 @@ impl Gpu {
     }
 
     /// Draws `boxes` seen through `view_proj`.
-    pub fn render(&mut self, boxes: &[RenderBox], view_proj: &Matrix4<f32>) -> Result<(), String> {
+    pub fn render(&mut self, boxes: &[RenderBox], view_proj: &Matrix4<f32>, eye: [f32; 3]) -> Result<(), String> {
         if boxes.len() > self.capacity {
             self.capacity = boxes.len().next_power_of_two();
             self.instances = instance_buffer(&self.device, self.capacity);
         }
         let mut u: Vec<f32> = view_proj.as_slice().to_vec();
         u.extend(LIGHT);
+        u.extend([eye[0], eye[1], eye[2], 1.0]);
         self.queue.write_buffer(&self.uniforms, 0, &bytes(&u));
         self.queue.write_buffer(&self.instances, 0, &bytes(&instance_data(boxes)));
         let frame = match self.surface.get_current_texture() {
@@ -264,7 +273,11 @@ fn pipeline(device: &wgpu::Device, format: wgpu::TextureFormat) -> wgpu::RenderP
     let cube_attrs = [vec(0, 0, wgpu::VertexFormat::Float32x3), vec(1, 12, wgpu::VertexFormat::Float32x3)];
     let instance_attrs: Vec<_> = (0..5).map(|i| vec(2 + i, 16 * u64::from(i), wgpu::VertexFormat::Float32x4)).collect();
     let buffers = [
-        Some(wgpu::VertexBufferLayout { array_stride: 24, step_mode: wgpu::VertexStepMode::Vertex, attributes: &cube_attrs }),
+        Some(wgpu::VertexBufferLayout {
+            array_stride: 24,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &cube_attrs,
+        }),
         Some(wgpu::VertexBufferLayout {
             array_stride: (INSTANCE_FLOATS * 4) as u64,
             step_mode: wgpu::VertexStepMode::Instance,

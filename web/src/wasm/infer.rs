@@ -79,8 +79,12 @@ impl Inference {
     /// Loads a checkpoint (its `checkpoint.json` text and weights) under `key`.
     pub async fn load(&self, key: &str, meta_json: &str, weights: &[u8]) -> Result<(), String> {
         let weights = Uint8Array::from(weights);
-        let fields =
-            [("type", "load".into()), ("key", key.into()), ("meta", meta_json.into()), ("weights", weights.clone().into())];
+        let fields = [
+            ("type", "load".into()),
+            ("key", key.into()),
+            ("meta", meta_json.into()),
+            ("weights", weights.clone().into()),
+        ];
         self.request(&fields, &weights.buffer()).await.map(|_| ())
     }
 
@@ -91,7 +95,8 @@ impl Inference {
         let fields = [("type", "infer".into()), ("key", key.into()), ("input", input.clone().into())];
         let answer = self.request(&fields, &input.buffer()).await?;
         let get = |k: &str| Reflect::get(&answer, &k.into()).unwrap_or(JsValue::UNDEFINED);
-        let floats = |k: &str| get(k).dyn_into::<Float32Array>().map(|a| a.to_vec()).map_err(|_| format!("no {k} heatmap"));
+        let floats =
+            |k: &str| get(k).dyn_into::<Float32Array>().map(|a| a.to_vec()).map_err(|_| format!("no {k} heatmap"));
         let heatmaps = Heatmaps { resolution, pick: floats("pick")?, place: floats("place")? };
         Ok((heatmaps, get("ms").as_f64().unwrap_or(0.0)))
     }

@@ -24,7 +24,8 @@ pub enum IoError {
 
 async fn send(path: &str, init: &RequestInit) -> Result<Response, IoError> {
     let request = Request::new_with_str_and_init(path, init).map_err(|e| IoError::Down(js_error(&e)))?;
-    let response = JsFuture::from(window().fetch_with_request(&request)).await.map_err(|e| IoError::Down(js_error(&e)))?;
+    let response =
+        JsFuture::from(window().fetch_with_request(&request)).await.map_err(|e| IoError::Down(js_error(&e)))?;
     let response: Response = response.dyn_into().map_err(|e| IoError::Down(js_error(&e)))?;
     if response.ok() {
         return Ok(response);

@@ -107,7 +107,16 @@ pub fn refresh(lab: &Shared) {
         let env = tl.env();
         let goal = env.is_goal();
         dom::set_attr("goal", "data-goal", if goal { "1" } else { "0" });
-        dom::set_text("goal", if goal { "goal reached" } else if env.is_done() { "episode over" } else { "not at the goal" });
+        dom::set_text(
+            "goal",
+            if goal {
+                "goal reached"
+            } else if env.is_done() {
+                "episode over"
+            } else {
+                "not at the goal"
+            },
+        );
         let spec = config.task.spec();
         dom::set_text("features", &format!("abstract state: {}", env.features().describe(spec.propositions)));
         dom::set_text("step-info", &super::draw::step_text(&app));

@@ -5,7 +5,7 @@ mod controls;
 pub mod dom;
 mod draw;
 mod export;
-mod gpu;
+pub mod gpu;
 mod infer;
 mod io;
 mod lab;

@@ -55,7 +55,10 @@ pub async fn load_lists(lab: &Shared) {
         Ok(list) => {
             let mut options = vec![(String::new(), "—".to_string())];
             options.extend(list.runs.iter().map(|r| {
-                (r.name.clone(), format!("{} ({}, {} batch steps)", r.name, r.variant, r.latest_batch_steps.unwrap_or(0)))
+                (
+                    r.name.clone(),
+                    format!("{} ({}, {} batch steps)", r.name, r.variant, r.latest_batch_steps.unwrap_or(0)),
+                )
             }));
             dom::set_options("run", &options);
             *lab.runs.borrow_mut() = list.runs;
@@ -79,15 +82,24 @@ async fn select_run(lab: &Shared) -> Result<(), String> {
     if run.is_empty() {
         return Ok(());
     }
-    let list: CheckpointList = get_json(&format!("/api/runs/{}/checkpoints", seg(&run))).await.map_err(|e| e.to_string())?;
-    let options: Vec<_> = list.checkpoints.iter().rev().map(|c| (c.name.clone(), format!("{} ({} episodes)", c.name, c.episodes))).collect();
+    let list: CheckpointList =
+        get_json(&format!("/api/runs/{}/checkpoints", seg(&run))).await.map_err(|e| e.to_string())?;
+    let options: Vec<_> = list
+        .checkpoints
+        .iter()
+        .rev()
+        .map(|c| (c.name.clone(), format!("{} ({} episodes)", c.name, c.episodes)))
+        .collect();
     dom::set_options("checkpoint", &options);
     if let Some(latest) = list.latest.or_else(|| list.checkpoints.last().map(|c| c.name.clone())) {
         dom::select("checkpoint").set_value(&latest);
     }
-    let files: EpisodeFileList = get_json(&format!("/api/runs/{}/episodes", seg(&run))).await.map_err(|e| e.to_string())?;
+    let files: EpisodeFileList =
+        get_json(&format!("/api/runs/{}/episodes", seg(&run))).await.map_err(|e| e.to_string())?;
     let mut options = vec![(String::new(), "—".to_string())];
-    options.extend(files.files.iter().map(|f| (f.name.clone(), format!("{} ({}/{} succeeded)", f.name, f.successes, f.episodes))));
+    options.extend(
+        files.files.iter().map(|f| (f.name.clone(), format!("{} ({}/{} succeeded)", f.name, f.successes, f.episodes))),
+    );
     dom::set_options("episode-file", &options);
     load_metrics(lab, &run).await?;
     load_checkpoint(lab).await
@@ -157,7 +169,8 @@ fn open_episode(lab: &Shared) -> Result<(), String> {
     let index: usize = dom::select("episode-index").value().parse().map_err(|_| "choose an episode")?;
     let episode = lab.episodes.borrow().get(index).cloned().ok_or("no such episode in the file")?;
     update(lab, |app, _| {
-        app.open_replay(Mode::Replay { run, file, index }, &episode).map_err(|e| format!("the episode does not replay: {e}"))
+        app.open_replay(Mode::Replay { run, file, index }, &episode)
+            .map_err(|e| format!("the episode does not replay: {e}"))
     });
     dom::set_attr("status", "data-replay", &format!("{}#{index}", dom::select("episode-file").value()));
     Ok(())
