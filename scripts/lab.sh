@@ -3,13 +3,17 @@
 # trainer, puts the shipped default runs (a trained stacking and kitting
 # policy) into runs/, writes oracle demonstrations and scenes into out/, and
 # opens the lab: the server on http://127.0.0.1:8080 (PORT=… to change),
-# serving the runs, the demonstrations folder demos/ and the web app.
+# serving the runs, the demonstrations folder demos/ and the web app (built
+# into web/dist by trunk; for live-reload development run `trunk serve` in
+# web/, which proxies /api to this server).
 source "$(dirname "$0")/common.sh"
 cd "$(dirname "$0")/.."
 
 ensure_toolchain
+ensure_web_tools
 log "building the trainer (release)"
 cargo build --release -q -p dqrm-trainer
+build_web
 trainer=target/release/trainer
 
 mkdir -p runs demos out

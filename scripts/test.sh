@@ -23,7 +23,7 @@ build_web
 cargo build -q --release -p dqrm-wasm-golden --target wasm32-unknown-unknown --target-dir target/wasm
 log "wasm-bindgen-test in headless Chromium (world hashes, heatmaps, 3D view)"
 CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner CHROMEDRIVER=/usr/bin/chromedriver \
-  cargo test -q --release -p dqrm-web --target wasm32-unknown-unknown --target-dir target/wasm --test browser 2>&1 | tee target/wasm-test.log
+  cargo test --release -p dqrm-web --target wasm32-unknown-unknown --target-dir target/wasm --test browser 2>&1 | tee target/wasm-test.log
 log "cargo test"
 cargo test --workspace -q 2>&1 | tee target/test.log
 cat target/wasm-test.log >> target/test.log
