@@ -5,6 +5,7 @@
 pub mod api;
 pub mod arm;
 pub mod camera;
+pub mod colormap;
 pub mod convert;
 pub mod demo;
 pub mod env;

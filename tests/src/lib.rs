@@ -4,6 +4,7 @@
 
 use std::path::PathBuf;
 
+pub mod lab;
 pub mod webdriver;
 
 /// The workspace root.

@@ -8,12 +8,10 @@
 //! replays to its recorded final state. Each scenario leaves a screenshot
 //! in `target/e2e/`.
 
-use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc::{channel, Receiver};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use dqrm_e2e::lab::{lab_dir, target_dir, web_dist, Served};
 use dqrm_e2e::webdriver::{png_stats, Browser, PngStats};
 use dqrm_e2e::workspace_root;
 use dqrm_shared::api::{EpisodeFile, EpisodeFileList};
@@ -22,7 +20,7 @@ use dqrm_shared::env::{Action, Env, EnvConfig};
 use dqrm_shared::episode::{format_hash, parse_jsonl, rollout, Episode, Source};
 use dqrm_shared::seeds::train_seed;
 use dqrm_shared::task::{OracleOrder, TaskKind};
-use serde_json::{json, Value};
+use serde_json::json;
 
 /// The longest any one thing the page does may take (loading, a step, an
 /// inference); the waits poll, so a fast machine never sleeps it out. The
@@ -34,37 +32,7 @@ const RUN: &str = "stack__dqrm__0__default";
 const MIN_COLOURS: usize = 16;
 
 // ---------------------------------------------------------------------------
-// Paths and the server.
-
-/// Cargo's target folder (`CARGO_TARGET_DIR` when set).
-fn target_dir() -> PathBuf {
-    match std::env::var_os("CARGO_TARGET_DIR") {
-        Some(dir) => workspace_root().join(dir),
-        None => workspace_root().join("target"),
-    }
-}
-
-/// The debug `trainer` binary, which this package cannot depend on.
-fn trainer_binary() -> PathBuf {
-    let path = target_dir().join("debug/trainer");
-    assert!(
-        path.exists(),
-        "{} is missing: build it with `cargo build -p dqrm-trainer` (scripts/test.sh builds it)",
-        path.display()
-    );
-    path
-}
-
-/// The built web app's folder.
-fn web_dist() -> PathBuf {
-    let dist = workspace_root().join("web/dist");
-    assert!(
-        dist.join("index.html").exists(),
-        "{} is missing: build the web app: (cd web && trunk build --release) — scripts/test.sh does this",
-        dist.join("index.html").display()
-    );
-    dist
-}
+// The lab: server, browser, artefacts.
 
 /// Where the screenshots go.
 fn artefacts_dir() -> PathBuf {
@@ -72,114 +40,6 @@ fn artefacts_dir() -> PathBuf {
     std::fs::create_dir_all(&dir).expect("create target/e2e");
     dir
 }
-
-/// A fresh temp folder holding `runs/` (a copy of the shipped runs) and an
-/// empty `demos/`.
-fn lab_dir() -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("dqrm-browser-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    copy_dir(&workspace_root().join("static/runs"), &dir.join("runs"));
-    std::fs::create_dir_all(dir.join("demos")).expect("create demos/");
-    dir
-}
-
-/// Copies the folder `from` into a new folder `to`, recursively.
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap_or_else(|e| panic!("create {}: {e}", to.display()));
-    for entry in std::fs::read_dir(from).unwrap_or_else(|e| panic!("read {}: {e}", from.display())) {
-        let entry = entry.expect("a folder entry");
-        let target = to.join(entry.file_name());
-        if entry.file_type().expect("a file type").is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), &target).unwrap_or_else(|e| panic!("copy to {}: {e}", target.display()));
-        }
-    }
-}
-
-/// A running `trainer serve`, killed on drop.
-struct Served {
-    child: Child,
-    /// `http://127.0.0.1:<port>`.
-    base: String,
-    stderr_log: PathBuf,
-}
-
-impl Served {
-    /// Starts `trainer serve` over `dir`'s runs and demonstrations and the
-    /// built app on an ephemeral loopback port, and reads the address it
-    /// prints.
-    fn start(dir: &Path, web: &Path) -> Self {
-        let stderr_log = dir.join("trainer-stderr.log");
-        let mut child = Command::new(trainer_binary())
-            .arg("serve")
-            .arg("--runs-dir")
-            .arg(dir.join("runs"))
-            .arg("--demos-dir")
-            .arg(dir.join("demos"))
-            .arg("--web-dir")
-            .arg(web)
-            .args(["--bind", "127.0.0.1:0"])
-            .stdout(Stdio::piped())
-            .stderr(std::fs::File::create(&stderr_log).expect("stderr log"))
-            .spawn()
-            .expect("the trainer starts");
-        let stdout = lines_of(child.stdout.take().expect("piped stdout"));
-        let mut served = Self { child, base: String::new(), stderr_log };
-        let line = served.wait_for_line(&stdout, "listening on http://");
-        served.base = line.trim_start_matches("listening on ").trim().to_string();
-        served
-    }
-
-    fn wait_for_line(&self, stdout: &Receiver<String>, prefix: &str) -> String {
-        let deadline = Instant::now() + PATIENCE;
-        while let Some(left) = deadline.checked_duration_since(Instant::now()) {
-            match stdout.recv_timeout(left) {
-                Ok(line) if line.starts_with(prefix) => return line,
-                Ok(_) => {}
-                Err(_) => break,
-            }
-        }
-        panic!("no line {prefix:?} on the trainer's stdout; stderr:\n{}", self.stderr());
-    }
-
-    fn stderr(&self) -> String {
-        std::fs::read_to_string(&self.stderr_log).unwrap_or_default()
-    }
-
-    fn url(&self, path: &str) -> String {
-        format!("{}{path}", self.base)
-    }
-
-    /// `GET path` as JSON, insisting on 200.
-    fn get_json(&self, path: &str) -> Value {
-        let url = self.url(path);
-        let mut reply = ureq::get(&url).call().unwrap_or_else(|e| panic!("GET {url}: {e}"));
-        let body = reply.body_mut().with_config().limit(64 << 20).read_to_vec().expect("a whole body");
-        serde_json::from_slice(&body).unwrap_or_else(|e| panic!("GET {url}: {e}: {}", String::from_utf8_lossy(&body)))
-    }
-}
-
-impl Drop for Served {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-/// The lines a pipe carries, from a thread.
-fn lines_of(pipe: impl std::io::Read + Send + 'static) -> Receiver<String> {
-    let (tx, rx) = channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(pipe).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
-    rx
-}
-
-// ---------------------------------------------------------------------------
-// The lab: server, browser, artefacts.
 
 /// The server, the browser on its page and the screenshot folder. When a
 /// scenario panics, dropping it saves `failure.png` and prints what the
@@ -194,7 +54,7 @@ struct Lab {
 impl Lab {
     fn start() -> Self {
         let web = web_dist();
-        let dir = lab_dir();
+        let dir = lab_dir("dqrm-browser");
         let server = Served::start(&dir, &web);
         let browser = Browser::start().expect("a headless Chromium under chromedriver");
         Self { browser, server, artefacts: artefacts_dir(), dir }

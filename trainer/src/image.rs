@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use dqrm_shared::colormap::viridis;
 use dqrm_shared::render::Frame;
 
 use crate::files::write_atomic;
@@ -46,22 +47,6 @@ pub fn save_depth(frame: &Frame, path: &Path, max_height: f32) -> Result<()> {
 
 /// Q values as colours of the viridis map, `lo` dark purple to `hi` yellow.
 pub fn heat_rgb(values: &[f32], lo: f32, hi: f32) -> Vec<u8> {
-    const STOPS: [[f32; 3]; 5] = [
-        [0.267, 0.005, 0.329],
-        [0.230, 0.322, 0.546],
-        [0.128, 0.567, 0.551],
-        [0.369, 0.789, 0.383],
-        [0.993, 0.906, 0.144],
-    ];
     let span = (hi - lo).max(1e-12);
-    values
-        .iter()
-        .flat_map(|&v| {
-            let t = ((v - lo) / span).clamp(0.0, 1.0) * 4.0;
-            let i = (t.floor() as usize).min(3);
-            let f = t - i as f32;
-            let c: [f32; 3] = std::array::from_fn(|k| STOPS[i][k] + f * (STOPS[i + 1][k] - STOPS[i][k]));
-            c.map(|x| (x * 255.0).round() as u8)
-        })
-        .collect()
+    values.iter().flat_map(|&v| viridis((v - lo) / span)).collect()
 }

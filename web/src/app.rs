@@ -305,15 +305,7 @@ fn elapsed_s(a: &Animation, now_ms: f64) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dqrm_shared::episode::rollout;
-    use dqrm_shared::task::OracleOrder;
-
-    fn oracle(seed: u64) -> Episode {
-        let config = EnvConfig::paper(TaskKind::Stack).with_resolution(Resolution::SMALL);
-        let mut env = Env::new(config, seed);
-        let mut oracle = (TaskKind::Stack.spec().oracle)(OracleOrder::Fixed, seed);
-        rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order: OracleOrder::Fixed })
-    }
+    use crate::timeline::tests::oracle_episode as oracle;
 
     #[test]
     fn a_demonstration_by_clicks_is_uploadable_and_builds_an_rm() {

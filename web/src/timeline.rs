@@ -176,13 +176,14 @@ impl Timeline {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use dqrm_shared::camera::Resolution;
     use dqrm_shared::episode::rollout;
     use dqrm_shared::task::{OracleOrder, TaskKind};
 
-    fn oracle_episode(seed: u64) -> Episode {
+    /// The fixed-order oracle's stacking episode from `seed` at 64×32.
+    pub(crate) fn oracle_episode(seed: u64) -> Episode {
         let config = EnvConfig::paper(TaskKind::Stack).with_resolution(Resolution::SMALL);
         let mut env = Env::new(config, seed);
         let mut oracle = (TaskKind::Stack.spec().oracle)(OracleOrder::Fixed, seed);

@@ -132,19 +132,14 @@ fn greedy_step(lab: &Shared) -> Result<(), String> {
 
 fn wire_policy(lab: &Shared) {
     let l = lab.clone();
-    dom::on_id::<Event>("greedy-step", "click", move |_| {
-        if let Err(e) = greedy_step(&l) {
-            dom::show_error(&e);
-        }
-    });
+    dom::on_click("greedy-step", move || greedy_step(&l));
     let l = lab.clone();
-    dom::on_id::<Event>("greedy-run", "click", move |_| {
-        let live = l.app.borrow().is_live();
-        if !live {
-            dom::show_error("this is a replay: press 'live scene' to run the policy");
-            return;
+    dom::on_click("greedy-run", move || {
+        if !l.app.borrow().is_live() {
+            return Err("this is a replay: press 'live scene' to run the policy".into());
         }
         l.autoplay_policy.set(true);
+        Ok(())
     });
     let l = lab.clone();
     dom::on_id::<MouseEvent>("pick-heat", "mousemove", move |e| readout(&l, "pick", &e));

@@ -69,6 +69,30 @@ pub fn on_id<E: JsCast + 'static>(id: &str, event: &str, f: impl FnMut(E) + 'sta
     on(&el(id), event, f);
 }
 
+/// Runs `f` on every click of `#id`; its error goes to the banner.
+pub fn on_click(id: &str, f: impl Fn() -> Result<(), String> + 'static) {
+    on_id::<web_sys::Event>(id, "click", move |_| {
+        if let Err(e) = f() {
+            show_error(&e);
+        }
+    });
+}
+
+/// [`on_click`] for work that awaits (the server, the worker).
+pub fn on_click_async<F>(id: &str, f: impl Fn() -> F + 'static)
+where
+    F: std::future::Future<Output = Result<(), String>> + 'static,
+{
+    on_id::<web_sys::Event>(id, "click", move |_| {
+        let job = f();
+        wasm_bindgen_futures::spawn_local(async move {
+            if let Err(e) = job.await {
+                show_error(&e);
+            }
+        });
+    });
+}
+
 /// Replaces a select's options with `(value, label)` pairs, keeping the
 /// current value when it is still offered.
 pub fn set_options(id: &str, options: &[(String, String)]) {

@@ -13,19 +13,11 @@ const STRIP_SCALE: usize = 4;
 
 pub fn wire(lab: &Shared) {
     let l = lab.clone();
-    dom::on_id::<Event>("export-view", "click", move |_| {
-        if let Err(e) = export_view(&l) {
-            dom::show_error(&e);
-        }
-    });
+    dom::on_click("export-view", move || export_view(&l));
     let l = lab.clone();
-    dom::on_id::<Event>("export-strip", "click", move |_| {
+    dom::on_click_async("export-strip", move || {
         let l = l.clone();
-        wasm_bindgen_futures::spawn_local(async move {
-            if let Err(e) = export_strip(&l).await {
-                dom::show_error(&e);
-            }
-        });
+        async move { export_strip(&l).await }
     });
     let l = lab.clone();
     dom::on_id::<Event>("share", "click", move |_| {

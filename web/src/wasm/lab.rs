@@ -173,10 +173,13 @@ pub fn request_heat(lab: &Shared) {
     dom::set_attr("pick-heat", "data-state", "loading");
     dom::set_attr("place-heat", "data-state", "loading");
     let lab = lab.clone();
+    let asked = now_ms();
     wasm_bindgen_futures::spawn_local(async move {
         let Some(infer) = lab.infer.as_ref() else { return };
         match infer.heatmaps(&policy_key, &input, res).await {
             Ok((heatmaps, ms)) => {
+                // The page's wait: messages both ways and the forward pass.
+                dom::set_attr("pick-heat", "data-roundtrip-ms", &format!("{:.1}", now_ms() - asked));
                 let current = lab.app.borrow().heat_key() == key;
                 if current && *lab.policy_key.borrow() == policy_key {
                     lab.app.borrow_mut().heat = Some(HeatState { key, heatmaps, ms });

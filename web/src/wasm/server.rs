@@ -37,9 +37,9 @@ pub fn wire(lab: &Shared) {
     let l = lab.clone();
     dom::on_id::<Event>("episode-index", "change", move |_| report(open_episode(&l)));
     let l = lab.clone();
-    dom::on_id::<Event>("upload", "click", move |_| {
+    dom::on_click_async("upload", move || {
         let l = l.clone();
-        wasm_bindgen_futures::spawn_local(async move { report(upload(&l).await) });
+        async move { upload(&l).await }
     });
 }
 
