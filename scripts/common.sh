@@ -35,14 +35,15 @@ TRUNK_VERSION=0.21.14
 WASM_BINDGEN_VERSION=0.2.130
 
 cargo_install() {
-  # cargo_install CRATE VERSION BINARY [--locked]: installs unless BINARY
-  # already reports VERSION. Without trunk's fat LTO (minutes of linking on
-  # two cores for a tool whose speed does not matter here).
+  # cargo_install CRATE VERSION BINARY [ARGS…]: installs unless BINARY
+  # already reports VERSION. Built at opt-level 1 without trunk's fat LTO,
+  # and without TLS (both tools only ever work offline here): 6 minutes
+  # instead of 12 on two cores, for tools whose own speed does not matter.
   local crate=$1 version=$2 bin=$3; shift 3
   if command -v "$bin" >/dev/null && "$bin" --version 2>/dev/null | grep -q "$version"; then return 0; fi
   log "installing $crate $version (cargo install, a few minutes the first time)"
-  CARGO_PROFILE_RELEASE_LTO=false CARGO_PROFILE_RELEASE_CODEGEN_UNITS=16 \
-    cargo install -q "$crate" --version "$version" "$@"
+  CARGO_PROFILE_RELEASE_LTO=false CARGO_PROFILE_RELEASE_CODEGEN_UNITS=16 CARGO_PROFILE_RELEASE_OPT_LEVEL=1 \
+    cargo install -q "$crate" --version "$version" --no-default-features "$@"
 }
 
 ensure_web_tools() {
