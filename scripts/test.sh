@@ -14,31 +14,21 @@ t0=$(date +%s)
 mkdir -p target
 log "cargo fmt --check"
 cargo fmt --all -- --check
-# Two chains at once, so one fills the other's single-threaded stretches
-# (big crates, links) on the two cores: the native one (clippy, then the
-# test build) in the background, the browser one in front. Separate target
-# folders, so neither waits for the other's lock.
-native() {
-  # With the GPU backend (burn's wgpu) too, so `--features gpu` keeps building.
-  log "cargo clippy -D warnings (with --features gpu)"
-  cargo clippy --workspace --all-targets --features dqrm-trainer/gpu -q -- -D warnings
-  log "building the workspace's tests"
-  cargo test --workspace -q --no-run
-}
-native > target/native.log 2>&1 &
-native_pid=$!
-trap 'kill "$native_pid" 2>/dev/null || true' EXIT
-log "cargo clippy -D warnings (the web app, wasm32)"
-cargo clippy -q -p dqrm-web --all-targets --target wasm32-unknown-unknown --target-dir target/wasm --release -- -D warnings
+# With the GPU backend (burn's wgpu) too, so `--features gpu` keeps building.
+log "cargo clippy -D warnings (with --features gpu)"
+cargo clippy --workspace --all-targets --features dqrm-trainer/gpu -q -- -D warnings
+# The wasm side is linted while it builds: clippy-driver is the compiler of
+# the workspace's crates (what `cargo clippy` runs, but producing code), so
+# its dependencies are compiled once, not checked and then built again.
+log "building the web app and its browser tests, clippy -D warnings on the way"
+export RUSTC_WORKSPACE_WRAPPER=clippy-driver CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 build_web
 # The plain wasm module of the Node hash check, sharing the app's build.
 cargo build -q --release -p dqrm-wasm-golden --target wasm32-unknown-unknown --target-dir target/wasm
 log "wasm-bindgen-test in headless Chromium (world hashes, heatmaps, 3D view)"
 CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner CHROMEDRIVER=/usr/bin/chromedriver \
   cargo test --release -p dqrm-web --target wasm32-unknown-unknown --target-dir target/wasm --test browser 2>&1 | tee target/wasm-test.log
-log "waiting for the native chain (clippy, test build)"
-if ! wait "$native_pid"; then cat target/native.log; log "the native chain failed (above)"; exit 1; fi
-cat target/native.log
+unset RUSTC_WORKSPACE_WRAPPER CLIPPY_ARGS
 log "cargo test"
 cargo test --workspace -q 2>&1 | tee target/test.log
 cat target/wasm-test.log >> target/test.log
