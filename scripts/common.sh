@@ -37,8 +37,9 @@ WASM_BINDGEN_VERSION=0.2.130
 cargo_install() {
   # cargo_install CRATE VERSION BINARY [ARGS…]: installs unless BINARY
   # already reports VERSION. Built at opt-level 1 without trunk's fat LTO,
-  # and without TLS (both tools only ever work offline here): 6 minutes
-  # instead of 12 on two cores, for tools whose own speed does not matter.
+  # and without TLS (both tools only ever work offline here): measured here
+  # 4.5 + 1.6 minutes on two idle cores (trunk with its own profile took 5.6
+  # on a busy machine), for tools whose own speed does not matter.
   local crate=$1 version=$2 bin=$3; shift 3
   if command -v "$bin" >/dev/null && "$bin" --version 2>/dev/null | grep -q "$version"; then return 0; fi
   log "installing $crate $version (cargo install, a few minutes the first time)"

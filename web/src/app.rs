@@ -169,12 +169,7 @@ impl App {
 
     /// A click on the camera image at pixel `(u, v)`: pick or place.
     pub fn click(&mut self, u: u32, v: u32, now_ms: f64) -> Result<(), String> {
-        let primitive = if self.timeline.holding() {
-            dqrm_shared::env::Primitive::Place
-        } else {
-            dqrm_shared::env::Primitive::Pick
-        };
-        self.act(Action { primitive, u, v }, now_ms)
+        self.act(self.timeline.click_action(u, v), now_ms)
     }
 
     /// Moves the cursor to `k`, animating when it advances by one.
@@ -272,10 +267,16 @@ impl App {
     /// Records the live scene as one of the person's demonstrations.
     pub fn keep_demo(&mut self) -> Result<(), String> {
         let episode = self.timeline.episode(Source::Human).map_err(|e| e.to_string())?;
+        self.add_demo(episode);
+        Ok(())
+    }
+
+    /// Adds a demonstration unless the same one (seed and final state) is
+    /// already there.
+    pub fn add_demo(&mut self, episode: Episode) {
         if !self.demos.iter().any(|d| d.final_state_hash == episode.final_state_hash && d.seed == episode.seed) {
             self.demos.push(episode);
         }
-        Ok(())
     }
 
     /// The RM built from the person's demonstrations of the current task.

@@ -83,8 +83,13 @@ impl Timeline {
     /// A person's click at pixel `(u, v)`: a place while holding a block,
     /// else a pick.
     pub fn click(&mut self, u: u32, v: u32) -> Result<&TimelineStep, TimelineError> {
+        self.act(self.click_action(u, v))
+    }
+
+    /// What a click at `(u, v)` does here.
+    pub fn click_action(&self, u: u32, v: u32) -> Action {
         let primitive = if self.holding() { Primitive::Place } else { Primitive::Pick };
-        self.act(Action { primitive, u, v })
+        Action { primitive, u, v }
     }
 
     /// Takes back the step before the cursor (and any after it).

@@ -25,9 +25,7 @@ pub fn wire(lab: &Shared) {
         let _ = dom::window().location().set_hash(&fragment);
         let url = dom::input("share-url");
         url.select();
-        if let Some(clipboard) = Some(dom::window().navigator().clipboard()) {
-            let _ = clipboard.write_text(&url.value());
-        }
+        let _ = dom::window().navigator().clipboard().write_text(&url.value());
     });
 }
 

@@ -239,9 +239,7 @@ async fn load_demos(lab: &Shared) -> Result<(), String> {
     }
     let mut app = lab.app.borrow_mut();
     for e in fetched {
-        if !app.demos.iter().any(|d| d.final_state_hash == e.final_state_hash && d.seed == e.seed) {
-            app.demos.push(e);
-        }
+        app.add_demo(e);
     }
     drop(app);
     super::draw::draw_rm(lab);
