@@ -44,7 +44,15 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
-    match Cli::parse().command {
+    let command = Cli::parse().command;
+    // Run the command on a rayon worker thread: the network's parallel
+    // kernels then share out each layer by work stealing, instead of waking
+    // the pool from outside (and parking this thread) at every layer.
+    rayon::ThreadPoolBuilder::new().build()?.install(|| run(command))
+}
+
+fn run(command: Command) -> anyhow::Result<()> {
+    match command {
         Command::Demos(args) => cmd::demos::run(args),
         Command::Render(args) => cmd::render::run(args),
         Command::Replay(args) => cmd::replay::run(args),

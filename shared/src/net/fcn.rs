@@ -6,9 +6,11 @@
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Initializer, PaddingConfig2d};
 use burn::prelude::*;
-use burn::tensor::activation::relu;
+use burn::tensor::activation;
 use burn::tensor::module::interpolate;
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
+
+use super::nhwc;
 
 /// Shape of one fully convolutional Q network.
 #[derive(Config, Debug, PartialEq)]
@@ -53,17 +55,56 @@ impl Block {
         }
     }
 
-    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let y = self.c3.forward(relu(self.c2.forward(relu(self.c1.forward(x.clone())))));
+    /// `x`: `[batch, cin, h, w]` (`layout` NCHW) or `[batch, h, w, cin]`
+    /// (NHWC).
+    fn forward(&self, x: Tensor<4>, layout: Layout) -> Tensor<4> {
+        let y = layout.conv(&self.c1, x.clone(), None, true);
+        let y = layout.conv(&self.c2, y, None, true);
         let skip = match &self.shortcut {
-            Some(conv) => conv.forward(x),
+            Some(conv) => layout.conv(conv, x, None, false),
             None => x,
         };
-        let out = y + skip;
-        if self.relu_out {
-            relu(out)
-        } else {
-            out
+        layout.conv(&self.c3, y, Some(skip), self.relu_out)
+    }
+}
+
+/// Where the channels are. The network computes the same function either
+/// way; [`Fcn::forward`] picks by device.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Layout {
+    /// `[batch, channels, h, w]` through burn's `conv2d` and `interpolate`
+    /// (any device, e.g. a GPU).
+    Nchw,
+    /// `[batch, h, w, channels]` through the direct CPU kernels of
+    /// [`super::nhwc`] (Flex).
+    Nhwc,
+}
+
+impl Layout {
+    /// `conv`, plus `residual`, then a ReLU if `relu` (one pass on the CPU
+    /// path).
+    fn conv(self, conv: &Conv2d, x: Tensor<4>, residual: Option<Tensor<4>>, relu: bool) -> Tensor<4> {
+        match self {
+            Self::Nchw => {
+                let y = conv.forward(x);
+                let y = match residual {
+                    Some(r) => y + r,
+                    None => y,
+                };
+                if relu {
+                    activation::relu(y)
+                } else {
+                    y
+                }
+            }
+            Self::Nhwc => nhwc::conv(conv, x, residual, relu),
+        }
+    }
+
+    fn upsample2(self, x: Tensor<4>) -> Tensor<4> {
+        match self {
+            Self::Nchw => upsample2(x),
+            Self::Nhwc => nhwc::upsample2(x),
         }
     }
 }
@@ -184,31 +225,48 @@ impl FcnConfig {
 }
 
 impl Fcn {
-    /// `x`: `[batch, in_channels, H, W]` → Q values `[batch, H, W]`.
+    /// `x`: `[batch, in_channels, H, W]` → Q values `[batch, H, W]`. On the
+    /// CPU (Flex) the layers run channels-last ([`Layout::Nhwc`]), elsewhere
+    /// channels-first.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<3> {
-        let mut x = relu(self.stem.forward(x));
+        let layout = if nhwc::runs_on(&x.device()) { Layout::Nhwc } else { Layout::Nchw };
+        self.forward_in(x, layout)
+    }
+
+    /// [`Self::forward`] in the given layout (tests compare the two).
+    pub fn forward_in(&self, x: Tensor<4>, layout: Layout) -> Tensor<3> {
+        let x = match layout {
+            Layout::Nchw => x,
+            Layout::Nhwc => x.permute([0, 2, 3, 1]),
+        };
+        let mut x = layout.conv(&self.stem, x, None, true);
         // The encoder's output at full, 1/2 and 1/4 resolution, for the skips.
         let n = self.encoder.len() / 4;
         let mut skips = vec![];
         for (i, b) in self.encoder.iter().enumerate() {
-            x = b.forward(x);
+            x = b.forward(x, layout);
             if self.skips && (i + 1) % n == 0 && i + 1 < self.encoder.len() {
                 skips.push(x.clone());
             }
         }
         for b in &self.bottleneck {
-            x = b.forward(x);
+            x = b.forward(x, layout);
         }
         for stage in [&self.up1, &self.up2, &self.head] {
-            x = upsample2(x);
+            x = layout.upsample2(x);
             if let Some(skip) = skips.pop() {
                 x = x + skip;
             }
             for b in stage {
-                x = b.forward(x);
+                x = b.forward(x, layout);
             }
         }
-        let [batch, _, h, w] = x.dims();
+        // One output channel: both layouts flatten to `[batch, H, W]`.
+        let [batch, d1, d2, d3] = x.dims();
+        let (h, w) = match layout {
+            Layout::Nchw => (d2, d3),
+            Layout::Nhwc => (d1, d2),
+        };
         x.reshape([batch, h, w])
     }
 }

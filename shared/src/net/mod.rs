@@ -5,6 +5,8 @@
 pub mod checkpoint;
 pub mod fcn;
 pub mod input;
+pub mod kernels;
+pub mod nhwc;
 
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};

@@ -6,7 +6,7 @@ use std::time::Instant;
 use burn::prelude::*;
 use dqrm_shared::camera::Resolution;
 use dqrm_shared::env::Primitive;
-use dqrm_shared::net::{NetPreset, PickPlaceNet};
+use dqrm_shared::net::{nhwc, NetPreset, PickPlaceNet};
 use serde_json::json;
 
 use crate::train::step::{train_step, Batch, StepConfig};
@@ -43,7 +43,8 @@ pub fn run(preset: NetPreset, res: Resolution, channels: usize, batch: usize, re
     }
     let macs = config.macs(h, w) as f64;
     let train_flops = batch as f64 * 2.0 * macs * 5.0;
-    emit("train_step", &mut times, train_flops, preset, res, channels, batch);
+    let setting = Setting { preset, res, channels, batch, backend: backend_name(device) };
+    emit("train_step", &mut times, train_flops, &setting);
 
     let valid = net.valid();
     let x = Tensor::<4>::zeros([1, channels, h, w], &device.clone().without_autodiff());
@@ -56,10 +57,30 @@ pub fn run(preset: NetPreset, res: Resolution, channels: usize, batch: usize, re
             times.push(t0.elapsed().as_secs_f64());
         }
     }
-    emit("forward_b1_both", &mut times, 2.0 * 2.0 * macs, preset, res, channels, 1);
+    emit("forward_b1_both", &mut times, 2.0 * 2.0 * macs, &Setting { batch: 1, ..setting });
 }
 
-fn emit(what: &str, times: &mut [f64], flops: f64, preset: NetPreset, res: Resolution, ch: usize, batch: usize) {
+/// What runs the convolutions on `device`.
+fn backend_name(device: &Device) -> &'static str {
+    if nhwc::runs_on(device) {
+        "flex + channels-last kernels"
+    } else {
+        "burn conv2d"
+    }
+}
+
+/// What a measurement was taken on.
+#[derive(Clone, Copy)]
+struct Setting {
+    preset: NetPreset,
+    res: Resolution,
+    channels: usize,
+    batch: usize,
+    backend: &'static str,
+}
+
+fn emit(what: &str, times: &mut [f64], flops: f64, setting: &Setting) {
+    let Setting { preset, res, channels: ch, batch, backend } = *setting;
     times.sort_by(f64::total_cmp);
     let med = times[times.len() / 2];
     let (base, blocks) = preset.size();
@@ -68,7 +89,7 @@ fn emit(what: &str, times: &mut [f64], flops: f64, preset: NetPreset, res: Resol
         json!({"peer": "burn", "what": what, "median_s": med, "min_s": times[0], "reps": times.len(),
                "res": res.to_string(), "in_ch": ch, "base": base, "blocks": blocks, "batch": batch,
                "threads": rayon_threads(), "gflop": flops / 1e9, "gflop_per_s": flops / 1e9 / med,
-               "backend": "flex"})
+               "backend": backend})
     );
 }
 

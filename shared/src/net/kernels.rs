@@ -1,0 +1,677 @@
+//! Direct convolution and ×2 bilinear upsampling on channels-last (NHWC)
+//! `f32` slices, with their gradients: the CPU kernels behind
+//! [`super::nhwc`].
+//!
+//! The network's layers have few channels (8 to 64 at the CPU preset), where
+//! an im2col + GEMM convolution spends most of its time building and copying
+//! the column matrix. Here each output pixel keeps its output channels in
+//! registers and walks the taps and input channels directly; the weights are
+//! laid out `[k, k, cin, cout]` so that inner loop reads them contiguously.
+//! The hot loops are plain Rust that the compiler vectorises; [`pulp`] runs
+//! them with the CPU's widest instructions (AVX2+FMA or AVX-512 on x86-64),
+//! and with rayon (feature `parallel`) rows and images run on every core.
+//! Every sum has a fixed order, so results do not depend on the thread count.
+
+/// One square convolution over NHWC data: kernel `k` with padding `k / 2`
+/// and stride `stride`; `h × w` is the input size.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvShape {
+    pub batch: usize,
+    pub h: usize,
+    pub w: usize,
+    pub cin: usize,
+    pub cout: usize,
+    pub k: usize,
+    pub stride: usize,
+}
+
+impl ConvShape {
+    pub fn pad(&self) -> usize {
+        self.k / 2
+    }
+
+    /// Output height and width.
+    pub fn out_hw(&self) -> (usize, usize) {
+        let p = self.pad();
+        ((self.h + 2 * p - self.k) / self.stride + 1, (self.w + 2 * p - self.k) / self.stride + 1)
+    }
+
+    /// Odd kernels at stride 1, and 1×1 kernels at any stride: what
+    /// [`conv2d_grad_input`] handles (the network has nothing else).
+    pub fn supported(&self) -> bool {
+        self.k % 2 == 1 && (self.stride == 1 || self.k == 1) && self.stride >= 1
+    }
+
+    fn input_len(&self) -> usize {
+        self.batch * self.h * self.w * self.cin
+    }
+
+    fn output_len(&self) -> usize {
+        let (oh, ow) = self.out_hw();
+        self.batch * oh * ow * self.cout
+    }
+
+    /// The input pixels (their `cin` values) under tap `(ky, kx)` of output
+    /// pixels `(oy, ox..ox + Q)` of `image`; `zeros` where that is padding.
+    #[inline(always)]
+    fn input_rows<'a, const Q: usize>(
+        &self,
+        image: &'a [f32],
+        zeros: &'a [f32],
+        [oy, ox]: [usize; 2],
+        [ky, kx]: [usize; 2],
+    ) -> [&'a [f32]; Q] {
+        let mut rows = [&zeros[..self.cin]; Q];
+        for (q, row) in rows.iter_mut().enumerate() {
+            if let Some(i) = self.input_pixel(oy, ox + q, ky, kx) {
+                *row = &image[i * self.cin..][..self.cin];
+            }
+        }
+        rows
+    }
+
+    /// The input pixel under tap `(ky, kx)` of output pixel `(oy, ox)`, if
+    /// it is not padding.
+    #[inline(always)]
+    fn input_pixel(&self, oy: usize, ox: usize, ky: usize, kx: usize) -> Option<usize> {
+        let iy = (oy * self.stride + ky).checked_sub(self.pad())?;
+        let ix = (ox * self.stride + kx).checked_sub(self.pad())?;
+        (iy < self.h && ix < self.w).then_some(iy * self.w + ix)
+    }
+}
+
+/// What [`conv2d`] does to its output before storing it: add a residual
+/// (a tensor of the output's shape), then a ReLU.
+#[derive(Clone, Copy, Debug)]
+pub struct Epilogue<'a> {
+    pub residual: Option<&'a [f32]>,
+    pub relu: bool,
+}
+
+impl Epilogue<'_> {
+    /// Store the convolution as it is.
+    pub const NONE: Self = Self { residual: None, relu: false };
+}
+
+/// `y[b, oy, ox, co] = bias[co] + Σ x[b, iy, ix, ci] · weight[ky, kx, ci, co]`,
+/// then the `epilogue`. `x`: `[batch, h, w, cin]`, `weight`: `[k, k, cin,
+/// cout]`, `bias`: `[cout]` → `[batch, oh, ow, cout]`.
+pub fn conv2d(x: &[f32], weight: &[f32], bias: &[f32], s: ConvShape, epilogue: Epilogue) -> Vec<f32> {
+    assert!(s.supported(), "unsupported convolution {s:?}");
+    assert_eq!(x.len(), s.input_len(), "input of {s:?}");
+    assert_eq!(weight.len(), s.k * s.k * s.cin * s.cout, "weight of {s:?}");
+    assert_eq!(bias.len(), s.cout, "bias of {s:?}");
+    if let Some(r) = epilogue.residual {
+        assert_eq!(r.len(), s.output_len(), "residual of {s:?}");
+    }
+    let (oh, ow) = s.out_hw();
+    let mut out = vec![0.0; s.output_len()];
+    if out.is_empty() {
+        return out;
+    }
+    let zeros = vec![0.0; s.cin];
+    let row = |r: usize, out: &mut [f32]| {
+        let (b, oy) = (r / oh, r % oh);
+        let image = &x[b * s.h * s.w * s.cin..][..s.h * s.w * s.cin];
+        launch(ConvRow { image, zeros: &zeros, weight, bias, s: &s, oy, out: &mut *out }, &s);
+        // The row is still in cache: the epilogue costs one pass over it.
+        if let Some(res) = epilogue.residual {
+            let len = out.len();
+            for (v, r) in out.iter_mut().zip(&res[r * len..][..len]) {
+                *v += r;
+            }
+        }
+        if epilogue.relu {
+            for v in out.iter_mut() {
+                *v = v.max(0.0);
+            }
+        }
+    };
+    for_each_chunk(&mut out, ow * s.cout, row);
+    out
+}
+
+/// The gradient of [`conv2d`] with respect to `x`, given the output's
+/// gradient `grad` (`[batch, oh, ow, cout]`).
+pub fn conv2d_grad_input(grad: &[f32], weight: &[f32], s: ConvShape) -> Vec<f32> {
+    assert!(s.supported(), "unsupported convolution {s:?}");
+    assert_eq!(grad.len(), s.output_len(), "output gradient of {s:?}");
+    let (oh, ow) = s.out_hw();
+    let (k, cin, cout) = (s.k, s.cin, s.cout);
+    // A stride-1 convolution's input gradient is the convolution of the
+    // output gradient with the kernel flipped and its channels swapped.
+    let mut flipped = vec![0.0; weight.len()];
+    for t in 0..k * k {
+        for ci in 0..cin {
+            for co in 0..cout {
+                flipped[((k * k - 1 - t) * cout + co) * cin + ci] = weight[(t * cin + ci) * cout + co];
+            }
+        }
+    }
+    let zeros = vec![0.0; cin];
+    let back = ConvShape { batch: s.batch, h: oh, w: ow, cin: cout, cout: cin, k, stride: 1 };
+    let dense = conv2d(grad, &flipped, &zeros, back, Epilogue::NONE);
+    if s.stride == 1 {
+        return dense;
+    }
+    // A strided 1×1 convolution reads every `stride`-th pixel: the gradient
+    // goes back to those and the rest get none.
+    let mut out = vec![0.0; s.input_len()];
+    for b in 0..s.batch {
+        for oy in 0..oh {
+            for ox in 0..ow {
+                let to = ((b * s.h + oy * s.stride) * s.w + ox * s.stride) * cin;
+                let from = ((b * oh + oy) * ow + ox) * cin;
+                out[to..to + cin].copy_from_slice(&dense[from..from + cin]);
+            }
+        }
+    }
+    out
+}
+
+/// The gradients of [`conv2d`] with respect to `weight` (`[k, k, cin,
+/// cout]`) and `bias` (`[cout]`).
+pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, Vec<f32>) {
+    assert!(s.supported(), "unsupported convolution {s:?}");
+    assert_eq!(x.len(), s.input_len(), "input of {s:?}");
+    assert_eq!(grad.len(), s.output_len(), "output gradient of {s:?}");
+    let (oh, ow) = s.out_hw();
+    let wlen = s.k * s.k * s.cin * s.cout;
+    // Images in a fixed number of chunks, each summed on its own, then the
+    // chunks in order: the same sums whatever the thread count.
+    let per_chunk = s.batch.div_ceil(WEIGHT_CHUNKS).max(1);
+    let zeros = vec![0.0; s.cin];
+    let chunk = |c: usize| {
+        let mut gw = vec![0.0; wlen + s.cout];
+        for b in c * per_chunk..((c + 1) * per_chunk).min(s.batch) {
+            let image = &x[b * s.h * s.w * s.cin..][..s.h * s.w * s.cin];
+            let g = &grad[b * oh * ow * s.cout..][..oh * ow * s.cout];
+            launch(WeightGradImage { image, zeros: &zeros, grad: g, s: &s, acc: &mut gw }, &s);
+        }
+        gw
+    };
+    let chunks = s.batch.div_ceil(per_chunk);
+    let partial = map_indices(chunks, chunk);
+    let mut total = vec![0.0; wlen + s.cout];
+    for p in &partial {
+        for (t, v) in total.iter_mut().zip(p) {
+            *t += v;
+        }
+    }
+    let bias = total.split_off(wlen);
+    (total, bias)
+}
+
+/// The gradient through a ReLU, given its output: zero where it was not
+/// positive (burn's rule too).
+pub fn relu_grad(grad: &mut [f32], out: &[f32]) {
+    assert_eq!(grad.len(), out.len(), "relu_grad");
+    for (g, o) in grad.iter_mut().zip(out) {
+        if *o <= 0.0 {
+            *g = 0.0;
+        }
+    }
+}
+
+/// Bilinear ×2 upsampling with half-pixel centres (PyTorch's
+/// `align_corners=False`, burn's `interpolate`): `[b, h, w, c]` →
+/// `[b, 2h, 2w, c]`.
+pub fn upsample2(x: &[f32], [b, h, w, c]: [usize; 4]) -> Vec<f32> {
+    assert_eq!(x.len(), b * h * w * c, "input of upsample2");
+    let wide = upsample_axis(x, b * h, w, c);
+    upsample_axis(&wide, b, h, 2 * w * c)
+}
+
+/// The gradient of [`upsample2`] with respect to its input, given the
+/// output's gradient (`[b, 2h, 2w, c]`) and the input's shape.
+pub fn upsample2_grad(grad: &[f32], [b, h, w, c]: [usize; 4]) -> Vec<f32> {
+    assert_eq!(grad.len(), b * 4 * h * w * c, "output gradient of upsample2");
+    let tall = upsample_axis_grad(grad, b, h, 2 * w * c);
+    upsample_axis_grad(&tall, b * h, w, c)
+}
+
+/// Images' weight gradients are summed in this many groups.
+const WEIGHT_CHUNKS: usize = 8;
+
+/// Output channels handled together: the widest block that divides `cout`
+/// and whose weights (`k·k·cin` rows of it) stay in the L1 cache while they
+/// serve a block of pixels, but not narrower than 16 when 16 divides `cout`
+/// (one AVX-512 register).
+fn block(s: &ConvShape) -> usize {
+    const L1_BYTES: usize = 32 * 1024;
+    let fits = |b: usize| s.k * s.k * s.cin * b * std::mem::size_of::<f32>() <= L1_BYTES;
+    [64, 32, 16, 8, 4, 2].into_iter().find(|&b| s.cout.is_multiple_of(b) && (fits(b) || b <= 16)).unwrap_or(1)
+}
+
+#[inline(always)]
+fn madd<const FMA: bool>(a: f32, b: f32, acc: f32) -> f32 {
+    if FMA {
+        a.mul_add(b, acc)
+    } else {
+        acc + a * b
+    }
+}
+
+/// One output row of [`conv2d`], `CB` output channels at a time.
+struct ConvRow<'a> {
+    image: &'a [f32],
+    /// `cin` zeros: what a tap on padding reads.
+    zeros: &'a [f32],
+    weight: &'a [f32],
+    bias: &'a [f32],
+    s: &'a ConvShape,
+    oy: usize,
+    out: &'a mut [f32],
+}
+
+impl Kernel for ConvRow<'_> {
+    #[inline(always)]
+    fn run<const CB: usize, const Q: usize, const FMA: bool>(mut self) {
+        let (_, ow) = self.s.out_hw();
+        let mut ox = 0;
+        while ox + Q <= ow {
+            self.pixels::<CB, Q, FMA>(ox);
+            ox += Q;
+        }
+        for ox in ox..ow {
+            self.pixels::<CB, 1, FMA>(ox);
+        }
+    }
+}
+
+impl ConvRow<'_> {
+    /// Output pixels `ox..ox + Q`, `CB` channels at a time: each weight row
+    /// loaded once serves `Q` pixels.
+    #[inline(always)]
+    fn pixels<const CB: usize, const Q: usize, const FMA: bool>(&mut self, ox: usize) {
+        let (image, weight, bias, s, oy) = (self.image, self.weight, self.bias, self.s, self.oy);
+        let (cin, cout) = (s.cin, s.cout);
+        for j in 0..cout / CB {
+            let mut acc = [[0.0f32; CB]; Q];
+            for a in &mut acc {
+                a.copy_from_slice(&bias[j * CB..][..CB]);
+            }
+            for ky in 0..s.k {
+                for kx in 0..s.k {
+                    let xs = s.input_rows::<Q>(image, self.zeros, [oy, ox], [ky, kx]);
+                    let tap = &weight[(ky * s.k + kx) * cin * cout..][..cin * cout];
+                    for ci in 0..cin {
+                        let mut wr = [0.0f32; CB];
+                        wr.copy_from_slice(&tap[ci * cout + j * CB..][..CB]);
+                        for q in 0..Q {
+                            let xv = xs[q][ci];
+                            for c in 0..CB {
+                                acc[q][c] = madd::<FMA>(xv, wr[c], acc[q][c]);
+                            }
+                        }
+                    }
+                }
+            }
+            for (q, a) in acc.iter().enumerate() {
+                self.out[(ox + q) * cout + j * CB..][..CB].copy_from_slice(a);
+            }
+        }
+    }
+}
+
+/// One image's contribution to [`conv2d_grad_weight`]: `acc` holds the
+/// weight gradient followed by the bias gradient.
+struct WeightGradImage<'a> {
+    image: &'a [f32],
+    zeros: &'a [f32],
+    grad: &'a [f32],
+    s: &'a ConvShape,
+    acc: &'a mut [f32],
+}
+
+impl Kernel for WeightGradImage<'_> {
+    #[inline(always)]
+    fn run<const CB: usize, const Q: usize, const FMA: bool>(self) {
+        let Self { image, zeros, grad, s, acc } = self;
+        let (oh, ow) = s.out_hw();
+        let (acc_w, acc_b) = acc.split_at_mut(s.k * s.k * s.cin * s.cout);
+        for g_px in grad.chunks_exact(s.cout) {
+            for (a, g) in acc_b.iter_mut().zip(g_px) {
+                *a += g;
+            }
+        }
+        for oy in 0..oh {
+            let mut ox = 0;
+            while ox + Q <= ow {
+                weight_grad_pixels::<CB, Q, FMA>(image, zeros, grad, s, acc_w, [oy, ox]);
+                ox += Q;
+            }
+            for ox in ox..ow {
+                weight_grad_pixels::<CB, 1, FMA>(image, zeros, grad, s, acc_w, [oy, ox]);
+            }
+        }
+    }
+}
+
+/// Output pixels `ox..ox + Q` of row `oy`: each weight-gradient row loaded
+/// once takes `Q` pixels' products.
+#[inline(always)]
+fn weight_grad_pixels<const CB: usize, const Q: usize, const FMA: bool>(
+    image: &[f32],
+    zeros: &[f32],
+    grad: &[f32],
+    s: &ConvShape,
+    acc_w: &mut [f32],
+    [oy, ox]: [usize; 2],
+) {
+    let (cin, cout) = (s.cin, s.cout);
+    let (_, ow) = s.out_hw();
+    for j in 0..cout / CB {
+        let mut gv = [[0.0f32; CB]; Q];
+        for (q, g) in gv.iter_mut().enumerate() {
+            g.copy_from_slice(&grad[(oy * ow + ox + q) * cout + j * CB..][..CB]);
+        }
+        for ky in 0..s.k {
+            for kx in 0..s.k {
+                let xs = s.input_rows::<Q>(image, zeros, [oy, ox], [ky, kx]);
+                let tap = &mut acc_w[(ky * s.k + kx) * cin * cout..][..cin * cout];
+                for ci in 0..cin {
+                    let row = &mut tap[ci * cout + j * CB..][..CB];
+                    let mut r = [0.0f32; CB];
+                    r.copy_from_slice(row);
+                    for q in 0..Q {
+                        let xv = xs[q][ci];
+                        for c in 0..CB {
+                            r[c] = madd::<FMA>(xv, gv[q][c], r[c]);
+                        }
+                    }
+                    row.copy_from_slice(&r);
+                }
+            }
+        }
+    }
+}
+
+/// Bilinear ×2 along the middle axis of `[outer, n, inner]`.
+fn upsample_axis(x: &[f32], outer: usize, n: usize, inner: usize) -> Vec<f32> {
+    let mut out = vec![0.0; 2 * x.len()];
+    for o in 0..outer {
+        let src = &x[o * n * inner..][..n * inner];
+        let dst = &mut out[o * 2 * n * inner..][..2 * n * inner];
+        for i in 0..n {
+            let (prev, next) = (i.saturating_sub(1), (i + 1).min(n - 1));
+            let (at, before, after) =
+                (&src[i * inner..][..inner], &src[prev * inner..][..inner], &src[next * inner..][..inner]);
+            let (even, odd) = dst[2 * i * inner..][..2 * inner].split_at_mut(inner);
+            for e in 0..inner {
+                even[e] = 0.75 * at[e] + 0.25 * before[e];
+                odd[e] = 0.75 * at[e] + 0.25 * after[e];
+            }
+        }
+    }
+    out
+}
+
+/// The adjoint of [`upsample_axis`]: `[outer, 2n, inner]` → `[outer, n, inner]`.
+fn upsample_axis_grad(g: &[f32], outer: usize, n: usize, inner: usize) -> Vec<f32> {
+    let mut out = vec![0.0; g.len() / 2];
+    for o in 0..outer {
+        let src = &g[o * 2 * n * inner..][..2 * n * inner];
+        let dst = &mut out[o * n * inner..][..n * inner];
+        for i in 0..n {
+            let (prev, next) = (i.saturating_sub(1), (i + 1).min(n - 1));
+            let (even, odd) = src[2 * i * inner..][..2 * inner].split_at(inner);
+            for e in 0..inner {
+                dst[i * inner + e] += 0.75 * (even[e] + odd[e]);
+                dst[prev * inner + e] += 0.25 * even[e];
+                dst[next * inner + e] += 0.25 * odd[e];
+            }
+        }
+    }
+    out
+}
+
+/// A kernel generic over its block of output channels (`CB`), the output
+/// pixels it computes together (`Q`), and whether it may fuse
+/// multiply–adds.
+trait Kernel {
+    fn run<const CB: usize, const Q: usize, const FMA: bool>(self);
+}
+
+/// Runs `kernel` for `cout` output channels, compiled for the widest SIMD
+/// instructions this CPU has: pulp calls [`pulp::WithSimd::with_simd`]
+/// inside a function with those target features, and everything below it
+/// is `#[inline(always)]` so the compiler vectorises it for them. About 64
+/// accumulators (`CB × Q`) fit the registers.
+#[inline(always)]
+fn launch(kernel: impl Kernel, s: &ConvShape) {
+    let arch = pulp::Arch::new();
+    match (block(s), has_fma()) {
+        (64, true) => arch.dispatch(Simd::<_, 64, 2, true>(kernel)),
+        (64, false) => arch.dispatch(Simd::<_, 64, 2, false>(kernel)),
+        (32, true) => arch.dispatch(Simd::<_, 32, 4, true>(kernel)),
+        (32, false) => arch.dispatch(Simd::<_, 32, 4, false>(kernel)),
+        (16, true) => arch.dispatch(Simd::<_, 16, 8, true>(kernel)),
+        (16, false) => arch.dispatch(Simd::<_, 16, 8, false>(kernel)),
+        (8, true) => arch.dispatch(Simd::<_, 8, 8, true>(kernel)),
+        (8, false) => arch.dispatch(Simd::<_, 8, 8, false>(kernel)),
+        (4, true) => arch.dispatch(Simd::<_, 4, 8, true>(kernel)),
+        (4, false) => arch.dispatch(Simd::<_, 4, 8, false>(kernel)),
+        (2, true) => arch.dispatch(Simd::<_, 2, 8, true>(kernel)),
+        (2, false) => arch.dispatch(Simd::<_, 2, 8, false>(kernel)),
+        (_, true) => arch.dispatch(Simd::<_, 1, 8, true>(kernel)),
+        (_, false) => arch.dispatch(Simd::<_, 1, 8, false>(kernel)),
+    }
+}
+
+struct Simd<K, const CB: usize, const Q: usize, const FMA: bool>(K);
+
+impl<K: Kernel, const CB: usize, const Q: usize, const FMA: bool> pulp::WithSimd for Simd<K, CB, Q, FMA> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        self.0.run::<CB, Q, FMA>()
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+fn has_fma() -> bool {
+    // pulp dispatches to AVX2+FMA (x86-64-v3) or wider when the CPU has it.
+    pulp::x86::V3::try_new().is_some()
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn has_fma() -> bool {
+    cfg!(target_arch = "aarch64")
+}
+
+/// `f(i, chunk)` for each `len`-long chunk of `out`, on every core with
+/// the `parallel` feature.
+fn for_each_chunk(out: &mut [f32], len: usize, f: impl Fn(usize, &mut [f32]) + Sync + Send) {
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        out.par_chunks_mut(len).enumerate().for_each(|(i, c)| f(i, c));
+    }
+    #[cfg(not(feature = "parallel"))]
+    out.chunks_mut(len).enumerate().for_each(|(i, c)| f(i, c));
+}
+
+/// `(0..n).map(f)`, in order, on every core with the `parallel` feature.
+fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        (0..n).into_par_iter().map(f).collect()
+    }
+    #[cfg(not(feature = "parallel"))]
+    (0..n).map(f).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn noise(n: usize, seed: usize) -> Vec<f32> {
+        (0..n).map(|i| (((i + seed) * 2654435761) % 1997) as f32 / 1997.0 - 0.5).collect()
+    }
+
+    /// The definition, one multiply–add at a time.
+    fn naive_conv(x: &[f32], w: &[f32], bias: &[f32], s: ConvShape) -> Vec<f32> {
+        let (oh, ow) = s.out_hw();
+        let mut out = vec![0.0; s.output_len()];
+        for b in 0..s.batch {
+            for oy in 0..oh {
+                for ox in 0..ow {
+                    for co in 0..s.cout {
+                        let mut acc = bias[co] as f64;
+                        for ky in 0..s.k {
+                            for kx in 0..s.k {
+                                let iy = (oy * s.stride + ky) as isize - s.pad() as isize;
+                                let ix = (ox * s.stride + kx) as isize - s.pad() as isize;
+                                if iy < 0 || ix < 0 || iy >= s.h as isize || ix >= s.w as isize {
+                                    continue;
+                                }
+                                for ci in 0..s.cin {
+                                    let xi = ((b * s.h + iy as usize) * s.w + ix as usize) * s.cin + ci;
+                                    let wi = ((ky * s.k + kx) * s.cin + ci) * s.cout + co;
+                                    acc += x[xi] as f64 * w[wi] as f64;
+                                }
+                            }
+                        }
+                        out[((b * oh + oy) * ow + ox) * s.cout + co] = acc as f32;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The gradients by their definition: every multiply–add of the
+    /// convolution sends `g · w` back to its input and `g · x` to its weight.
+    fn naive_grads(x: &[f32], w: &[f32], g: &[f32], s: ConvShape) -> (Vec<f32>, Vec<f32>) {
+        let (oh, ow) = s.out_hw();
+        let (mut gx, mut gw) = (vec![0.0f64; x.len()], vec![0.0f64; w.len()]);
+        for b in 0..s.batch {
+            for oy in 0..oh {
+                for ox in 0..ow {
+                    for (ky, kx) in (0..s.k).flat_map(|ky| (0..s.k).map(move |kx| (ky, kx))) {
+                        let iy = (oy * s.stride + ky) as isize - s.pad() as isize;
+                        let ix = (ox * s.stride + kx) as isize - s.pad() as isize;
+                        if iy < 0 || ix < 0 || iy >= s.h as isize || ix >= s.w as isize {
+                            continue;
+                        }
+                        for ci in 0..s.cin {
+                            for co in 0..s.cout {
+                                let xi = ((b * s.h + iy as usize) * s.w + ix as usize) * s.cin + ci;
+                                let wi = ((ky * s.k + kx) * s.cin + ci) * s.cout + co;
+                                let gv = g[((b * oh + oy) * ow + ox) * s.cout + co] as f64;
+                                gx[xi] += gv * w[wi] as f64;
+                                gw[wi] += gv * x[xi] as f64;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        (gx.into_iter().map(|v| v as f32).collect(), gw.into_iter().map(|v| v as f32).collect())
+    }
+
+    fn dot(a: &[f32], b: &[f32]) -> f64 {
+        a.iter().zip(b).map(|(x, y)| *x as f64 * *y as f64).sum()
+    }
+
+    fn assert_close(got: &[f32], want: &[f32], what: &str) {
+        assert_eq!(got.len(), want.len(), "{what}: length");
+        for (i, (g, w)) in got.iter().zip(want).enumerate() {
+            assert!((g - w).abs() <= 1e-4 * (1.0 + w.abs()), "{what}[{i}]: {g} vs {w}");
+        }
+    }
+
+    /// Every channel block (64 … 1), both strides, borders everywhere.
+    const SHAPES: [ConvShape; 8] = [
+        ConvShape { batch: 2, h: 3, w: 5, cin: 8, cout: 64, k: 1, stride: 1 },
+        ConvShape { batch: 2, h: 5, w: 9, cin: 8, cout: 6, k: 3, stride: 1 },
+        ConvShape { batch: 2, h: 6, w: 5, cin: 3, cout: 8, k: 3, stride: 1 },
+        ConvShape { batch: 3, h: 4, w: 8, cin: 8, cout: 16, k: 1, stride: 2 },
+        ConvShape { batch: 1, h: 5, w: 7, cin: 5, cout: 4, k: 3, stride: 1 },
+        ConvShape { batch: 2, h: 4, w: 4, cin: 4, cout: 1, k: 1, stride: 1 },
+        ConvShape { batch: 2, h: 3, w: 4, cin: 64, cout: 64, k: 3, stride: 1 },
+        ConvShape { batch: 9, h: 2, w: 2, cin: 2, cout: 96, k: 1, stride: 1 },
+    ];
+
+    #[test]
+    fn conv_matches_the_definition() {
+        for s in SHAPES {
+            let x = noise(s.input_len(), 1);
+            let w = noise(s.k * s.k * s.cin * s.cout, 2);
+            let bias = noise(s.cout, 3);
+            let want = naive_conv(&x, &w, &bias, s);
+            assert_close(&conv2d(&x, &w, &bias, s, Epilogue::NONE), &want, &format!("{s:?}"));
+            let residual = noise(want.len(), 10);
+            let fused: Vec<f32> = want.iter().zip(&residual).map(|(v, r)| (v + r).max(0.0)).collect();
+            let epilogue = Epilogue { residual: Some(&residual), relu: true };
+            assert_close(&conv2d(&x, &w, &bias, s, epilogue), &fused, &format!("residual + relu {s:?}"));
+        }
+    }
+
+    #[test]
+    fn gradients_match_the_definition() {
+        for s in SHAPES {
+            let x = noise(s.input_len(), 4);
+            let w = noise(s.k * s.k * s.cin * s.cout, 5);
+            let g = noise(s.output_len(), 6);
+            let (want_gx, want_gw) = naive_grads(&x, &w, &g, s);
+            let (oh, ow) = s.out_hw();
+            let want_gb: Vec<f32> =
+                (0..s.cout).map(|co| (0..s.batch * oh * ow).map(|p| g[p * s.cout + co]).sum()).collect();
+            let (gw, gb) = conv2d_grad_weight(&x, &g, s);
+            assert_close(&conv2d_grad_input(&g, &w, s), &want_gx, &format!("grad x {s:?}"));
+            assert_close(&gw, &want_gw, &format!("grad w {s:?}"));
+            assert_close(&gb, &want_gb, &format!("grad b {s:?}"));
+        }
+    }
+
+    #[test]
+    fn upsample_doubles_with_half_pixel_centres() {
+        // One row 0, 4, 8 → 0, 1, 3, 5, 7, 8 (ends clamp), two rows alike.
+        let x = [0.0, 4.0, 8.0, 0.0, 4.0, 8.0];
+        let up = upsample2(&x, [1, 2, 3, 1]);
+        let row = [0.0, 1.0, 3.0, 5.0, 7.0, 8.0];
+        assert_eq!(up, [row, row, row, row].concat());
+    }
+
+    #[test]
+    fn upsample_gradient_is_the_adjoint() {
+        let shape = [2, 3, 4, 5];
+        let n: usize = shape.iter().product();
+        let g = noise(4 * n, 7);
+        let gx = upsample2_grad(&g, shape);
+        for i in 0..n {
+            let mut e = vec![0.0; n];
+            e[i] = 1.0;
+            let want = dot(&upsample2(&e, shape), &g) as f32;
+            assert!((gx[i] - want).abs() < 1e-5, "[{i}]: {} vs {want}", gx[i]);
+        }
+    }
+
+    #[test]
+    fn weight_gradient_sums_do_not_depend_on_the_batch_split() {
+        // 17 images: uneven chunks; the result must equal the sum of the
+        // images' gradients taken one at a time, to rounding.
+        let s = ConvShape { batch: 17, h: 4, w: 4, cin: 8, cout: 8, k: 3, stride: 1 };
+        let x = noise(s.input_len(), 8);
+        let g = noise(s.output_len(), 9);
+        let (gw, _) = conv2d_grad_weight(&x, &g, s);
+        let one = ConvShape { batch: 1, ..s };
+        let mut sum = vec![0.0f32; gw.len()];
+        for b in 0..s.batch {
+            let (w1, _) = conv2d_grad_weight(
+                &x[b * one.input_len()..][..one.input_len()],
+                &g[b * one.output_len()..][..one.output_len()],
+                one,
+            );
+            for (a, v) in sum.iter_mut().zip(w1) {
+                *a += v;
+            }
+        }
+        assert_close(&gw, &sum, "chunked vs per image");
+        assert_eq!(gw, conv2d_grad_weight(&x, &g, s).0, "bit-equal on a second run");
+    }
+}

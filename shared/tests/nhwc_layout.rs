@@ -1,0 +1,108 @@
+//! The channels-last CPU path (`Layout::Nhwc`, the direct kernels) computes
+//! the same network as burn's own `conv2d` and `interpolate`
+//! (`Layout::Nchw`, the path a GPU takes): the same Q values, and with the
+//! `train` feature the same gradients for every weight.
+
+use burn::prelude::*;
+use dqrm_shared::net::fcn::Layout;
+use dqrm_shared::net::{nhwc, NetPreset};
+
+fn input(n: usize, c: usize, h: usize, w: usize, device: &Device) -> Tensor<4> {
+    let values: Vec<f32> = (0..n * c * h * w).map(|i| ((i * 7919) % 1009) as f32 / 1009.0).collect();
+    Tensor::from_data(TensorData::new(values, [n, c, h, w]), device)
+}
+
+fn assert_close(got: Vec<f32>, want: Vec<f32>, tol: f32, what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-6);
+    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+        assert!((g - w).abs() <= tol * scale, "{what}[{i}]: {g} vs {w} (scale {scale})");
+    }
+}
+
+#[test]
+fn flex_takes_the_channels_last_path() {
+    assert!(nhwc::runs_on(&Device::flex()));
+}
+
+#[test]
+fn both_layouts_give_the_same_q_values() {
+    let device = Device::flex();
+    device.seed(3);
+    for channels in [6, 7] {
+        let net = NetPreset::Cpu.fcn(channels).init(&device);
+        // Make the zero-initialised output layer non-zero, so Q varies.
+        let net = net.map(&mut Shake);
+        let x = input(3, channels, 32, 64, &device);
+        let nhwc = net.forward_in(x.clone(), Layout::Nhwc);
+        let nchw = net.forward_in(x, Layout::Nchw);
+        assert_eq!(nhwc.dims(), [3, 32, 64]);
+        let (a, b) = (vec(nhwc), vec(nchw));
+        assert!(b.iter().any(|v| (v - b[0]).abs() > 1e-3), "Q should vary over pixels");
+        assert_close(a, b, 1e-4, &format!("Q, {channels} channels"));
+    }
+}
+
+#[cfg(feature = "train")]
+#[test]
+fn both_layouts_give_the_same_gradients() {
+    use burn::module::{ModuleVisitor, Param};
+    let device = Device::flex().autodiff();
+    assert!(nhwc::runs_on(&device));
+    device.seed(5);
+    let net = NetPreset::Cpu.fcn(6).init(&device).map(&mut Shake).map(&mut Leaves);
+    let x = input(2, 6, 32, 64, &device);
+    let weights = input(1, 1, 32, 64, &device).reshape([1, 32, 64]);
+
+    /// Every parameter's gradient, in visiting order.
+    struct Grads<'a>(&'a burn::tensor::Gradients, Vec<Vec<f32>>);
+    impl ModuleVisitor for Grads<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let g = param.val().grad(self.0).expect("every parameter gets a gradient");
+            self.1.push(vec(g));
+        }
+    }
+    let grads_of = |layout: Layout| {
+        let loss = (net.forward_in(x.clone(), layout) * weights.clone()).sum();
+        let grads = loss.backward();
+        let mut visitor = Grads(&grads, vec![]);
+        net.visit(&mut visitor);
+        visitor.1
+    };
+    let (a, b) = (grads_of(Layout::Nhwc), grads_of(Layout::Nchw));
+    assert_eq!(a.len(), b.len());
+    for (i, (ga, gb)) in a.into_iter().zip(b).enumerate() {
+        assert_close(ga, gb, 1e-3, &format!("parameter {i}"));
+    }
+}
+
+/// Makes every parameter a leaf that collects its gradient again (the
+/// ripple made them sums).
+#[cfg(feature = "train")]
+struct Leaves;
+
+#[cfg(feature = "train")]
+impl burn::module::ModuleMapper for Leaves {
+    fn map_float<const D: usize>(&mut self, param: burn::module::Param<Tensor<D>>) -> burn::module::Param<Tensor<D>> {
+        param.map(|t| t.detach().require_grad())
+    }
+}
+
+fn vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().expect("f32 values")
+}
+
+/// Adds a fixed ripple to every parameter (zeros included).
+struct Shake;
+
+impl burn::module::ModuleMapper for Shake {
+    fn map_float<const D: usize>(&mut self, param: burn::module::Param<Tensor<D>>) -> burn::module::Param<Tensor<D>> {
+        param.map(|t| {
+            let shape = t.dims();
+            let n: usize = shape.iter().product();
+            let ripple: Vec<f32> = (0..n).map(|i| ((i * 31) % 17) as f32 / 170.0 - 0.05).collect();
+            let ripple = Tensor::<1>::from_data(TensorData::new(ripple, [n]), &t.device()).reshape(shape);
+            t + ripple
+        })
+    }
+}
