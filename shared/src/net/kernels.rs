@@ -110,6 +110,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: &[f32], s: ConvShape, epilogue: E
         return out;
     }
     let zeros = vec![0.0; s.cin];
+    let weight = &pack_blocks(weight, s.k * s.k * s.cin, s.cout, block(&s));
     let row = |r: usize, out: &mut [f32]| {
         let (b, oy) = (r / oh, r % oh);
         let image = &x[b * s.h * s.w * s.cin..][..s.h * s.w * s.cin];
@@ -199,7 +200,30 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
         }
     }
     let bias = total.split_off(wlen);
-    (total, bias)
+    (unpack_blocks(&total, s.k * s.k * s.cin, s.cout, block(&s)), bias)
+}
+
+/// `[rows, cout]` → `[cout / cb, rows, cb]`: each block of output channels'
+/// weights contiguous, read in order by the kernels.
+fn pack_blocks(w: &[f32], rows: usize, cout: usize, cb: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(w.len());
+    for j in 0..cout / cb {
+        for r in 0..rows {
+            out.extend_from_slice(&w[r * cout + j * cb..][..cb]);
+        }
+    }
+    out
+}
+
+/// The inverse of [`pack_blocks`].
+fn unpack_blocks(packed: &[f32], rows: usize, cout: usize, cb: usize) -> Vec<f32> {
+    let mut out = vec![0.0; packed.len()];
+    for (j, block) in packed.chunks_exact(rows * cb).enumerate() {
+        for (r, v) in block.chunks_exact(cb).enumerate() {
+            out[r * cout + j * cb..][..cb].copy_from_slice(v);
+        }
+    }
+    out
 }
 
 /// The gradient through a ReLU, given its output: zero where it was not
@@ -267,49 +291,52 @@ struct ConvRow<'a> {
 impl Kernel for ConvRow<'_> {
     #[inline(always)]
     fn run<const CB: usize, const Q: usize, const FMA: bool>(mut self) {
+        // A block's weights serve the whole row before the next block's
+        // are read: wide layers' weights do not fit the L2 cache whole.
         let (_, ow) = self.s.out_hw();
-        let mut ox = 0;
-        while ox + Q <= ow {
-            self.pixels::<CB, Q, FMA>(ox);
-            ox += Q;
-        }
-        for ox in ox..ow {
-            self.pixels::<CB, 1, FMA>(ox);
+        for j in 0..self.s.cout / CB {
+            let mut ox = 0;
+            while ox + Q <= ow {
+                self.pixels::<CB, Q, FMA>(j, ox);
+                ox += Q;
+            }
+            for ox in ox..ow {
+                self.pixels::<CB, 1, FMA>(j, ox);
+            }
         }
     }
 }
 
 impl ConvRow<'_> {
-    /// Output pixels `ox..ox + Q`, `CB` channels at a time: each weight row
-    /// loaded once serves `Q` pixels.
+    /// Output channels `j·CB..(j + 1)·CB` of pixels `ox..ox + Q`: each
+    /// weight row loaded once serves `Q` pixels.
     #[inline(always)]
-    fn pixels<const CB: usize, const Q: usize, const FMA: bool>(&mut self, ox: usize) {
+    fn pixels<const CB: usize, const Q: usize, const FMA: bool>(&mut self, j: usize, ox: usize) {
         let (image, weight, bias, s, oy) = (self.image, self.weight, self.bias, self.s, self.oy);
         let (cin, cout) = (s.cin, s.cout);
-        for j in 0..cout / CB {
-            let mut acc = [[0.0f32; CB]; Q];
-            for a in &mut acc {
-                a.copy_from_slice(&bias[j * CB..][..CB]);
-            }
-            for ky in 0..s.k {
-                for kx in 0..s.k {
-                    let xs = s.input_rows::<Q>(image, self.zeros, [oy, ox], [ky, kx]);
-                    let tap = &weight[(ky * s.k + kx) * cin * cout..][..cin * cout];
-                    for ci in 0..cin {
-                        let mut wr = [0.0f32; CB];
-                        wr.copy_from_slice(&tap[ci * cout + j * CB..][..CB]);
-                        for q in 0..Q {
-                            let xv = xs[q][ci];
-                            for c in 0..CB {
-                                acc[q][c] = madd::<FMA>(xv, wr[c], acc[q][c]);
-                            }
+        let weight = &weight[j * s.k * s.k * cin * CB..][..s.k * s.k * cin * CB];
+        let mut acc = [[0.0f32; CB]; Q];
+        for a in &mut acc {
+            a.copy_from_slice(&bias[j * CB..][..CB]);
+        }
+        for ky in 0..s.k {
+            for kx in 0..s.k {
+                let xs = s.input_rows::<Q>(image, self.zeros, [oy, ox], [ky, kx]);
+                let tap = &weight[(ky * s.k + kx) * cin * CB..][..cin * CB];
+                for ci in 0..cin {
+                    let mut wr = [0.0f32; CB];
+                    wr.copy_from_slice(&tap[ci * CB..][..CB]);
+                    for q in 0..Q {
+                        let xv = xs[q][ci];
+                        for c in 0..CB {
+                            acc[q][c] = madd::<FMA>(xv, wr[c], acc[q][c]);
                         }
                     }
                 }
             }
-            for (q, a) in acc.iter().enumerate() {
-                self.out[(ox + q) * cout + j * CB..][..CB].copy_from_slice(a);
-            }
+        }
+        for (q, a) in acc.iter().enumerate() {
+            self.out[(ox + q) * cout + j * CB..][..CB].copy_from_slice(a);
         }
     }
 }
@@ -335,21 +362,25 @@ impl Kernel for WeightGradImage<'_> {
                 *a += g;
             }
         }
-        for oy in 0..oh {
-            let mut ox = 0;
-            while ox + Q <= ow {
-                weight_grad_pixels::<CB, Q, FMA>(image, zeros, grad, s, acc_w, [oy, ox]);
-                ox += Q;
-            }
-            for ox in ox..ow {
-                weight_grad_pixels::<CB, 1, FMA>(image, zeros, grad, s, acc_w, [oy, ox]);
+        // A block's gradient rows take the whole image before the next
+        // block's: wide layers' gradients do not fit the L2 cache whole.
+        for j in 0..s.cout / CB {
+            for oy in 0..oh {
+                let mut ox = 0;
+                while ox + Q <= ow {
+                    weight_grad_pixels::<CB, Q, FMA>(image, zeros, grad, s, acc_w, [j, oy, ox]);
+                    ox += Q;
+                }
+                for ox in ox..ow {
+                    weight_grad_pixels::<CB, 1, FMA>(image, zeros, grad, s, acc_w, [j, oy, ox]);
+                }
             }
         }
     }
 }
 
-/// Output pixels `ox..ox + Q` of row `oy`: each weight-gradient row loaded
-/// once takes `Q` pixels' products.
+/// Output channels `j·CB..(j + 1)·CB` of pixels `ox..ox + Q` of row `oy`:
+/// each weight-gradient row loaded once takes `Q` pixels' products.
 #[inline(always)]
 fn weight_grad_pixels<const CB: usize, const Q: usize, const FMA: bool>(
     image: &[f32],
@@ -357,31 +388,30 @@ fn weight_grad_pixels<const CB: usize, const Q: usize, const FMA: bool>(
     grad: &[f32],
     s: &ConvShape,
     acc_w: &mut [f32],
-    [oy, ox]: [usize; 2],
+    [j, oy, ox]: [usize; 3],
 ) {
     let (cin, cout) = (s.cin, s.cout);
     let (_, ow) = s.out_hw();
-    for j in 0..cout / CB {
-        let mut gv = [[0.0f32; CB]; Q];
-        for (q, g) in gv.iter_mut().enumerate() {
-            g.copy_from_slice(&grad[(oy * ow + ox + q) * cout + j * CB..][..CB]);
-        }
-        for ky in 0..s.k {
-            for kx in 0..s.k {
-                let xs = s.input_rows::<Q>(image, zeros, [oy, ox], [ky, kx]);
-                let tap = &mut acc_w[(ky * s.k + kx) * cin * cout..][..cin * cout];
-                for ci in 0..cin {
-                    let row = &mut tap[ci * cout + j * CB..][..CB];
-                    let mut r = [0.0f32; CB];
-                    r.copy_from_slice(row);
-                    for q in 0..Q {
-                        let xv = xs[q][ci];
-                        for c in 0..CB {
-                            r[c] = madd::<FMA>(xv, gv[q][c], r[c]);
-                        }
+    let acc_w = &mut acc_w[j * s.k * s.k * cin * CB..][..s.k * s.k * cin * CB];
+    let mut gv = [[0.0f32; CB]; Q];
+    for (q, g) in gv.iter_mut().enumerate() {
+        g.copy_from_slice(&grad[(oy * ow + ox + q) * cout + j * CB..][..CB]);
+    }
+    for ky in 0..s.k {
+        for kx in 0..s.k {
+            let xs = s.input_rows::<Q>(image, zeros, [oy, ox], [ky, kx]);
+            let tap = &mut acc_w[(ky * s.k + kx) * cin * CB..][..cin * CB];
+            for ci in 0..cin {
+                let row = &mut tap[ci * CB..][..CB];
+                let mut r = [0.0f32; CB];
+                r.copy_from_slice(row);
+                for q in 0..Q {
+                    let xv = xs[q][ci];
+                    for c in 0..CB {
+                        r[c] = madd::<FMA>(xv, gv[q][c], r[c]);
                     }
-                    row.copy_from_slice(&r);
                 }
+                row.copy_from_slice(&r);
             }
         }
     }
