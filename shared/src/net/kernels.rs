@@ -5,8 +5,9 @@
 //! The network's layers have few channels (8 to 64 at the CPU preset), where
 //! an im2col + GEMM convolution spends most of its time building and copying
 //! the column matrix. Here each output pixel keeps its output channels in
-//! registers and walks the taps and input channels directly; the weights are
-//! laid out `[k, k, cin, cout]` so that inner loop reads them contiguously.
+//! registers and walks the taps and input channels directly. The weights
+//! come in burn's layout, `[cout, cin, k, k]`, and are repacked per call so
+//! that each block of output channels reads its own contiguously.
 //! The hot loops are plain Rust that the compiler vectorises; [`pulp`] runs
 //! them with the CPU's widest instructions (AVX2+FMA or AVX-512 on x86-64),
 //! and with rayon (feature `parallel`) rows and images run on every core.
@@ -94,8 +95,8 @@ impl Epilogue<'_> {
 }
 
 /// `y[b, oy, ox, co] = bias[co] + Σ x[b, iy, ix, ci] · weight[ky, kx, ci, co]`,
-/// then the `epilogue`. `x`: `[batch, h, w, cin]`, `weight`: `[k, k, cin,
-/// cout]`, `bias`: `[cout]` → `[batch, oh, ow, cout]`.
+/// then the `epilogue`. `x`: `[batch, h, w, cin]`, `weight`: `[cout, cin,
+/// k, k]`, `bias`: `[cout]` → `[batch, oh, ow, cout]`.
 pub fn conv2d(x: &[f32], weight: &[f32], bias: &[f32], s: ConvShape, epilogue: Epilogue) -> Vec<f32> {
     assert!(s.supported(), "unsupported convolution {s:?}");
     assert_eq!(x.len(), s.input_len(), "input of {s:?}");
@@ -110,7 +111,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: &[f32], s: ConvShape, epilogue: E
         return out;
     }
     let zeros = vec![0.0; s.cin];
-    let weight = &pack_blocks(weight, s.k * s.k * s.cin, s.cout, block(&s));
+    let weight = &pack_blocks(weight, &s);
     let row = |r: usize, out: &mut [f32]| {
         let (b, oy) = (r / oh, r % oh);
         let image = &x[b * s.h * s.w * s.cin..][..s.h * s.w * s.cin];
@@ -142,10 +143,10 @@ pub fn conv2d_grad_input(grad: &[f32], weight: &[f32], s: ConvShape) -> Vec<f32>
     // A stride-1 convolution's input gradient is the convolution of the
     // output gradient with the kernel flipped and its channels swapped.
     let mut flipped = vec![0.0; weight.len()];
-    for t in 0..k * k {
+    for co in 0..cout {
         for ci in 0..cin {
-            for co in 0..cout {
-                flipped[((k * k - 1 - t) * cout + co) * cin + ci] = weight[(t * cin + ci) * cout + co];
+            for t in 0..k * k {
+                flipped[(ci * cout + co) * k * k + k * k - 1 - t] = weight[(co * cin + ci) * k * k + t];
             }
         }
     }
@@ -170,8 +171,8 @@ pub fn conv2d_grad_input(grad: &[f32], weight: &[f32], s: ConvShape) -> Vec<f32>
     out
 }
 
-/// The gradients of [`conv2d`] with respect to `weight` (`[k, k, cin,
-/// cout]`) and `bias` (`[cout]`).
+/// The gradients of [`conv2d`] with respect to `weight` (`[cout, cin, k,
+/// k]`) and `bias` (`[cout]`).
 pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, Vec<f32>) {
     assert!(s.supported(), "unsupported convolution {s:?}");
     assert_eq!(x.len(), s.input_len(), "input of {s:?}");
@@ -200,27 +201,38 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
         }
     }
     let bias = total.split_off(wlen);
-    (unpack_blocks(&total, s.k * s.k * s.cin, s.cout, block(&s)), bias)
+    (unpack_blocks(&total, &s), bias)
 }
 
-/// `[rows, cout]` → `[cout / cb, rows, cb]`: each block of output channels'
-/// weights contiguous, read in order by the kernels.
-fn pack_blocks(w: &[f32], rows: usize, cout: usize, cb: usize) -> Vec<f32> {
-    let mut out = Vec::with_capacity(w.len());
-    for j in 0..cout / cb {
-        for r in 0..rows {
-            out.extend_from_slice(&w[r * cout + j * cb..][..cb]);
+/// `[cout, cin, k, k]` → `[cout / CB, k, k, cin, CB]` (`CB` = [`block`]):
+/// each block of output channels' weights contiguous, in the order the
+/// kernels read them.
+fn pack_blocks(w: &[f32], s: &ConvShape) -> Vec<f32> {
+    let (cb, taps) = (block(s), s.k * s.k);
+    let mut out = vec![0.0; w.len()];
+    for (co, filter) in w.chunks_exact(s.cin * taps).enumerate() {
+        let (j, c) = (co / cb, co % cb);
+        let packed = &mut out[j * taps * s.cin * cb..][..taps * s.cin * cb];
+        for (ci, taps_of) in filter.chunks_exact(taps).enumerate() {
+            for (t, v) in taps_of.iter().enumerate() {
+                packed[(t * s.cin + ci) * cb + c] = *v;
+            }
         }
     }
     out
 }
 
 /// The inverse of [`pack_blocks`].
-fn unpack_blocks(packed: &[f32], rows: usize, cout: usize, cb: usize) -> Vec<f32> {
+fn unpack_blocks(packed: &[f32], s: &ConvShape) -> Vec<f32> {
+    let (cb, taps) = (block(s), s.k * s.k);
     let mut out = vec![0.0; packed.len()];
-    for (j, block) in packed.chunks_exact(rows * cb).enumerate() {
-        for (r, v) in block.chunks_exact(cb).enumerate() {
-            out[r * cout + j * cb..][..cb].copy_from_slice(v);
+    for (co, filter) in out.chunks_exact_mut(s.cin * taps).enumerate() {
+        let (j, c) = (co / cb, co % cb);
+        let block = &packed[j * taps * s.cin * cb..][..taps * s.cin * cb];
+        for (ci, taps_of) in filter.chunks_exact_mut(taps).enumerate() {
+            for (t, v) in taps_of.iter_mut().enumerate() {
+                *v = block[(t * s.cin + ci) * cb + c];
+            }
         }
     }
     out
@@ -257,14 +269,14 @@ pub fn upsample2_grad(grad: &[f32], [b, h, w, c]: [usize; 4]) -> Vec<f32> {
 /// Images' weight gradients are summed in this many groups.
 const WEIGHT_CHUNKS: usize = 8;
 
-/// Output channels handled together: the widest block that divides `cout`
-/// and whose weights (`k·k·cin` rows of it) stay in the L1 cache while they
-/// serve a block of pixels, but not narrower than 16 when 16 divides `cout`
-/// (one AVX-512 register).
+/// Output channels handled together: the widest block that divides `cout`,
+/// up to 32 with AVX-512 and 16 otherwise. With [`launch`]'s 8 pixels, 32
+/// channels are 16 AVX-512 registers of accumulators: measured best (1.2–1.5×
+/// the throughput of 16 channels on 32- to 256-channel 3×3 layers, where
+/// 64 channels × 4 pixels and 32 × 12 were no better and 16 × 16 worse).
 fn block(s: &ConvShape) -> usize {
-    const L1_BYTES: usize = 32 * 1024;
-    let fits = |b: usize| s.k * s.k * s.cin * b * std::mem::size_of::<f32>() <= L1_BYTES;
-    [64, 32, 16, 8, 4, 2].into_iter().find(|&b| s.cout.is_multiple_of(b) && (fits(b) || b <= 16)).unwrap_or(1)
+    let widest = if has_avx512() { 32 } else { 16 };
+    [32, 16, 8, 4, 2].into_iter().find(|&b| b <= widest && s.cout.is_multiple_of(b)).unwrap_or(1)
 }
 
 #[inline(always)]
@@ -466,16 +478,14 @@ trait Kernel {
 /// Runs `kernel` for `cout` output channels, compiled for the widest SIMD
 /// instructions this CPU has: pulp calls [`pulp::WithSimd::with_simd`]
 /// inside a function with those target features, and everything below it
-/// is `#[inline(always)]` so the compiler vectorises it for them. About 64
-/// accumulators (`CB × Q`) fit the registers.
+/// is `#[inline(always)]` so the compiler vectorises it for them. The
+/// `CB × Q` accumulators are meant to stay in registers.
 #[inline(always)]
 fn launch(kernel: impl Kernel, s: &ConvShape) {
     let arch = pulp::Arch::new();
     match (block(s), has_fma()) {
-        (64, true) => arch.dispatch(Simd::<_, 64, 2, true>(kernel)),
-        (64, false) => arch.dispatch(Simd::<_, 64, 2, false>(kernel)),
-        (32, true) => arch.dispatch(Simd::<_, 32, 4, true>(kernel)),
-        (32, false) => arch.dispatch(Simd::<_, 32, 4, false>(kernel)),
+        (32, true) => arch.dispatch(Simd::<_, 32, 8, true>(kernel)),
+        (32, false) => arch.dispatch(Simd::<_, 32, 8, false>(kernel)),
         (16, true) => arch.dispatch(Simd::<_, 16, 8, true>(kernel)),
         (16, false) => arch.dispatch(Simd::<_, 16, 8, false>(kernel)),
         (8, true) => arch.dispatch(Simd::<_, 8, 8, true>(kernel)),
@@ -509,6 +519,16 @@ fn has_fma() -> bool {
 #[cfg(not(target_arch = "x86_64"))]
 fn has_fma() -> bool {
     cfg!(target_arch = "aarch64")
+}
+
+#[cfg(target_arch = "x86_64")]
+fn has_avx512() -> bool {
+    pulp::x86::V4::try_new().is_some()
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn has_avx512() -> bool {
+    false
 }
 
 /// `f(i, chunk)` for each `len`-long chunk of `out`, on every core with
@@ -560,7 +580,7 @@ mod tests {
                                 }
                                 for ci in 0..s.cin {
                                     let xi = ((b * s.h + iy as usize) * s.w + ix as usize) * s.cin + ci;
-                                    let wi = ((ky * s.k + kx) * s.cin + ci) * s.cout + co;
+                                    let wi = ((co * s.cin + ci) * s.k + ky) * s.k + kx;
                                     acc += x[xi] as f64 * w[wi] as f64;
                                 }
                             }
@@ -590,7 +610,7 @@ mod tests {
                         for ci in 0..s.cin {
                             for co in 0..s.cout {
                                 let xi = ((b * s.h + iy as usize) * s.w + ix as usize) * s.cin + ci;
-                                let wi = ((ky * s.k + kx) * s.cin + ci) * s.cout + co;
+                                let wi = ((co * s.cin + ci) * s.k + ky) * s.k + kx;
                                 let gv = g[((b * oh + oy) * ow + ox) * s.cout + co] as f64;
                                 gx[xi] += gv * w[wi] as f64;
                                 gw[wi] += gv * x[xi] as f64;

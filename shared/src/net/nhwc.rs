@@ -13,11 +13,11 @@ use burn::prelude::*;
 
 use super::kernels::{self, ConvShape};
 
-/// The extension: channels-last convolution (`[k, k, cin, cout]` weights)
-/// and bilinear ×2 upsampling.
+/// The extension: channels-last convolution (weights in burn's `[cout, cin,
+/// k, k]`) and bilinear ×2 upsampling.
 #[backend_extension(Flex, Autodiff: cfg(feature = "train"))]
 pub trait NhwcBackend: Backend {
-    /// `x`: `[batch, h, w, cin]`, `weight`: `[k, k, cin, cout]`, `bias`:
+    /// `x`: `[batch, h, w, cin]`, `weight`: `[cout, cin, k, k]`, `bias`:
     /// `[cout]` → `[batch, oh, ow, cout]`; padding `k / 2`; then a ReLU if
     /// `relu`.
     fn conv_nhwc(
@@ -54,7 +54,7 @@ pub fn runs_on(device: &Device) -> bool {
 /// `residual` if given, then a ReLU if `relu`; the weights stay in `conv`
 /// (`[cout, cin, k, k]`), so checkpoints are the same on every path.
 pub fn conv(conv: &Conv2d, x: Tensor<4>, residual: Option<Tensor<4>>, relu: bool) -> Tensor<4> {
-    let weight = conv.weight.val().permute([2, 3, 1, 0]).into_dispatch();
+    let weight = conv.weight.val().into_dispatch();
     let bias = match &conv.bias {
         Some(b) => b.val(),
         None => Tensor::zeros([conv.weight.dims()[0]], &x.device()),
@@ -73,10 +73,10 @@ pub fn upsample2(x: Tensor<4>) -> Tensor<4> {
 }
 
 /// The shape of a convolution of `x` (`[b, h, w, cin]`) by `weight`
-/// (`[k, k, cin, cout]`).
+/// (`[cout, cin, k, k]`).
 fn conv_shape(x: &FlexTensor, weight: &FlexTensor, stride: usize) -> ConvShape {
     let [batch, h, w, cin] = dims4(x);
-    let [k, k2, wcin, cout] = dims4(weight);
+    let [cout, wcin, k, k2] = dims4(weight);
     assert!(k == k2 && wcin == cin, "conv_nhwc: weight {:?} for input {:?}", dims4(weight), dims4(x));
     ConvShape { batch, h, w, cin, cout, k, stride }
 }
@@ -89,7 +89,7 @@ fn dims4(t: &FlexTensor) -> [usize; 4] {
 
 /// The tensor's values in row-major order.
 fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
-    // `as_slice` is `None` for a strided view (e.g. the permuted weights).
+    // `as_slice` is `None` for a strided view (e.g. a permuted input).
     match t.as_slice::<f32>() {
         Some(s) => std::borrow::Cow::Borrowed(s),
         None => std::borrow::Cow::Owned(t.to_contiguous().as_slice::<f32>().expect("contiguous f32").to_vec()),
@@ -211,7 +211,7 @@ mod autodiff {
         if node_w.is_some() || node_b.is_some() {
             let (gw, gb) = kernels::conv2d_grad_weight(&values(&x), &g, s);
             if let Some(node) = node_w {
-                grads.register::<Flex>(node, tensor(gw, [s.k, s.k, s.cin, s.cout]));
+                grads.register::<Flex>(node, tensor(gw, [s.cout, s.cin, s.k, s.k]));
             }
             if let Some(node) = node_b {
                 grads.register::<Flex>(node, tensor1(gb));
