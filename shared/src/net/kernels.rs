@@ -238,15 +238,18 @@ fn unpack_blocks(packed: &[f32], s: &ConvShape) -> Vec<f32> {
     out
 }
 
-/// The gradient through a ReLU, given its output: zero where it was not
-/// positive (burn's rule too).
-pub fn relu_grad(grad: &mut [f32], out: &[f32]) {
+/// The gradient through a ReLU, given its output: `grad` where the output
+/// was positive, zero elsewhere (burn's rule too).
+pub fn relu_grad(grad: &[f32], out: &[f32]) -> Vec<f32> {
     assert_eq!(grad.len(), out.len(), "relu_grad");
-    for (g, o) in grad.iter_mut().zip(out) {
-        if *o <= 0.0 {
-            *g = 0.0;
-        }
+    let mask = |(g, o): (&f32, &f32)| if *o > 0.0 { *g } else { 0.0 };
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        grad.par_iter().zip(out).map(mask).collect()
     }
+    #[cfg(not(feature = "parallel"))]
+    grad.iter().zip(out).map(mask).collect()
 }
 
 /// Bilinear ×2 upsampling with half-pixel centres (PyTorch's

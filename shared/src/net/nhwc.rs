@@ -196,11 +196,7 @@ mod autodiff {
     ) {
         let s = conv_shape(&x, &weight, stride);
         let grad = match relu_out {
-            Some(out) => {
-                let mut g = values(&grad).into_owned();
-                kernels::relu_grad(&mut g, &values(&out));
-                tensor(g, dims4(&out))
-            }
+            Some(out) => tensor(kernels::relu_grad(&values(&grad), &values(&out)), dims4(&out)),
             None => grad,
         };
         let g = values(&grad);
