@@ -183,12 +183,28 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
     // chunks in order: the same sums whatever the thread count.
     let per_chunk = s.batch.div_ceil(WEIGHT_CHUNKS).max(1);
     let zeros = vec![0.0; s.cin];
+    let image = |b: usize| &x[b * s.h * s.w * s.cin..][..s.h * s.w * s.cin];
+    let grad_of = |b: usize| &grad[b * oh * ow * s.cout..][..oh * ow * s.cout];
     let chunk = |c: usize| {
+        let images = c * per_chunk..((c + 1) * per_chunk).min(s.batch);
+        // Within a chunk, the blocks of output channels run in parallel too
+        // (a batch of one still uses every core): each owns its packed rows.
         let mut gw = vec![0.0; wlen + s.cout];
-        for b in c * per_chunk..((c + 1) * per_chunk).min(s.batch) {
-            let image = &x[b * s.h * s.w * s.cin..][..s.h * s.w * s.cin];
-            let g = &grad[b * oh * ow * s.cout..][..oh * ow * s.cout];
-            launch(WeightGradImage { image, zeros: &zeros, grad: g, s: &s, acc: &mut gw }, &s);
+        let (gw_w, gw_b) = gw.split_at_mut(wlen);
+        for_each_chunk(gw_w, s.k * s.k * s.cin * block(&s), |j, acc| {
+            for b in images.clone() {
+                launch(
+                    WeightGradBlock { image: image(b), zeros: &zeros, grad: grad_of(b), s: &s, j, acc: &mut *acc },
+                    &s,
+                );
+            }
+        });
+        for b in images {
+            for g_px in grad_of(b).chunks_exact(s.cout) {
+                for (a, g) in gw_b.iter_mut().zip(g_px) {
+                    *a += g;
+                }
+            }
         }
         gw
     };
@@ -356,46 +372,39 @@ impl ConvRow<'_> {
     }
 }
 
-/// One image's contribution to [`conv2d_grad_weight`]: `acc` holds the
-/// weight gradient followed by the bias gradient.
-struct WeightGradImage<'a> {
+/// One image's contribution to the gradient of output channels
+/// `j·CB..(j + 1)·CB` of [`conv2d_grad_weight`]: `acc` is that block's
+/// packed rows.
+struct WeightGradBlock<'a> {
     image: &'a [f32],
     zeros: &'a [f32],
     grad: &'a [f32],
     s: &'a ConvShape,
+    j: usize,
     acc: &'a mut [f32],
 }
 
-impl Kernel for WeightGradImage<'_> {
+impl Kernel for WeightGradBlock<'_> {
     #[inline(always)]
     fn run<const CB: usize, const Q: usize, const FMA: bool>(self) {
-        let Self { image, zeros, grad, s, acc } = self;
+        let Self { image, zeros, grad, s, j, acc } = self;
         let (oh, ow) = s.out_hw();
-        let (acc_w, acc_b) = acc.split_at_mut(s.k * s.k * s.cin * s.cout);
-        for g_px in grad.chunks_exact(s.cout) {
-            for (a, g) in acc_b.iter_mut().zip(g_px) {
-                *a += g;
+        for oy in 0..oh {
+            let mut ox = 0;
+            while ox + Q <= ow {
+                weight_grad_pixels::<CB, Q, FMA>(image, zeros, grad, s, acc, [j, oy, ox]);
+                ox += Q;
             }
-        }
-        // A block's gradient rows take the whole image before the next
-        // block's: wide layers' gradients do not fit the L2 cache whole.
-        for j in 0..s.cout / CB {
-            for oy in 0..oh {
-                let mut ox = 0;
-                while ox + Q <= ow {
-                    weight_grad_pixels::<CB, Q, FMA>(image, zeros, grad, s, acc_w, [j, oy, ox]);
-                    ox += Q;
-                }
-                for ox in ox..ow {
-                    weight_grad_pixels::<CB, 1, FMA>(image, zeros, grad, s, acc_w, [j, oy, ox]);
-                }
+            for ox in ox..ow {
+                weight_grad_pixels::<CB, 1, FMA>(image, zeros, grad, s, acc, [j, oy, ox]);
             }
         }
     }
 }
 
 /// Output channels `j·CB..(j + 1)·CB` of pixels `ox..ox + Q` of row `oy`:
-/// each weight-gradient row loaded once takes `Q` pixels' products.
+/// each row of the block's weight gradient (`acc_w`) loaded once takes `Q`
+/// pixels' products.
 #[inline(always)]
 fn weight_grad_pixels<const CB: usize, const Q: usize, const FMA: bool>(
     image: &[f32],
@@ -407,7 +416,6 @@ fn weight_grad_pixels<const CB: usize, const Q: usize, const FMA: bool>(
 ) {
     let (cin, cout) = (s.cin, s.cout);
     let (_, ow) = s.out_hw();
-    let acc_w = &mut acc_w[j * s.k * s.k * cin * CB..][..s.k * s.k * cin * CB];
     let mut gv = [[0.0f32; CB]; Q];
     for (q, g) in gv.iter_mut().enumerate() {
         g.copy_from_slice(&grad[(oy * ow + ox + q) * cout + j * CB..][..CB]);
