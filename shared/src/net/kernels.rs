@@ -71,6 +71,33 @@ impl ConvShape {
         rows
     }
 
+    /// Row `ky` of the taps of output pixels `(oy, ox..ox + Q)`: for each
+    /// pixel its `k · cin` inputs under taps `(ky, 0..k)`, which are
+    /// contiguous; `zeros` where that input row is padding. `None` where a
+    /// pixel's taps reach past the left or right edge (a row's ends).
+    #[inline(always)]
+    fn tap_rows<'a, const Q: usize>(
+        &self,
+        image: &'a [f32],
+        zeros: &'a [f32],
+        [oy, ox]: [usize; 2],
+        ky: usize,
+    ) -> Option<[&'a [f32]; Q]> {
+        let len = self.k * self.cin;
+        let left = (ox * self.stride).checked_sub(self.pad())?;
+        if (ox + Q - 1) * self.stride + self.k - self.pad() > self.w {
+            return None;
+        }
+        let mut rows = [&zeros[..len]; Q];
+        let Some(iy) = (oy * self.stride + ky).checked_sub(self.pad()).filter(|&iy| iy < self.h) else {
+            return Some(rows);
+        };
+        for (q, row) in rows.iter_mut().enumerate() {
+            *row = &image[(iy * self.w + left + q * self.stride) * self.cin..][..len];
+        }
+        Some(rows)
+    }
+
     /// The input pixel under tap `(ky, kx)` of output pixel `(oy, ox)`, if
     /// it is not padding.
     #[inline(always)]
@@ -110,7 +137,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: &[f32], s: ConvShape, epilogue: E
     if out.is_empty() {
         return out;
     }
-    let zeros = vec![0.0; s.cin];
+    let zeros = vec![0.0; s.k * s.cin];
     let weight = &pack_blocks(weight, &s);
     let row = |r: usize, out: &mut [f32]| {
         let (b, oy) = (r / oh, r % oh);
@@ -285,6 +312,11 @@ pub fn upsample2_grad(grad: &[f32], [b, h, w, c]: [usize; 4]) -> Vec<f32> {
     upsample_axis_grad(&tall, b * h, w, c)
 }
 
+/// Input channels up to which [`ConvRow`] takes a row of taps at once
+/// (6–8% off the CPU preset's train step in three alternating pairs of
+/// runs; no gain measured on wide layers).
+const FEW_CHANNELS: usize = 16;
+
 /// Images' weight gradients are summed in this many groups.
 const WEIGHT_CHUNKS: usize = 8;
 
@@ -310,7 +342,7 @@ fn madd<const FMA: bool>(a: f32, b: f32, acc: f32) -> f32 {
 /// One output row of [`conv2d`], `CB` output channels at a time.
 struct ConvRow<'a> {
     image: &'a [f32],
-    /// `cin` zeros: what a tap on padding reads.
+    /// `k · cin` zeros: what a row of taps on padding reads.
     zeros: &'a [f32],
     weight: &'a [f32],
     bias: &'a [f32],
@@ -350,24 +382,45 @@ impl ConvRow<'_> {
         for a in &mut acc {
             a.copy_from_slice(&bias[j * CB..][..CB]);
         }
+        // With few input channels, where loop overhead dominates, a row of
+        // taps as one run of `k · cin` inputs where it lies inside the image
+        // (the same sums in the same order as tap by tap).
         for ky in 0..s.k {
-            for kx in 0..s.k {
-                let xs = s.input_rows::<Q>(image, self.zeros, [oy, ox], [ky, kx]);
-                let tap = &weight[(ky * s.k + kx) * cin * CB..][..cin * CB];
-                for ci in 0..cin {
-                    let mut wr = [0.0f32; CB];
-                    wr.copy_from_slice(&tap[ci * CB..][..CB]);
-                    for q in 0..Q {
-                        let xv = xs[q][ci];
-                        for c in 0..CB {
-                            acc[q][c] = madd::<FMA>(xv, wr[c], acc[q][c]);
-                        }
+            let row_of_taps = &weight[ky * s.k * cin * CB..][..s.k * cin * CB];
+            let whole_row = (cin <= FEW_CHANNELS).then(|| s.tap_rows::<Q>(image, self.zeros, [oy, ox], ky)).flatten();
+            match whole_row {
+                Some(xs) => rows_madd::<CB, Q, FMA>(&mut acc, row_of_taps, xs, s.k * cin),
+                None => {
+                    for kx in 0..s.k {
+                        let xs = s.input_rows::<Q>(image, self.zeros, [oy, ox], [ky, kx]);
+                        rows_madd::<CB, Q, FMA>(&mut acc, &row_of_taps[kx * cin * CB..][..cin * CB], xs, cin);
                     }
                 }
             }
         }
         for (q, a) in acc.iter().enumerate() {
             self.out[(ox + q) * cout + j * CB..][..CB].copy_from_slice(a);
+        }
+    }
+}
+
+/// `acc[q] += Σ_i xs[q][i] · w[i]` over the `n` inputs, `w` holding a
+/// `CB`-wide row per input.
+#[inline(always)]
+fn rows_madd<const CB: usize, const Q: usize, const FMA: bool>(
+    acc: &mut [[f32; CB]; Q],
+    w: &[f32],
+    xs: [&[f32]; Q],
+    n: usize,
+) {
+    for i in 0..n {
+        let mut wv = [0.0f32; CB];
+        wv.copy_from_slice(&w[i * CB..][..CB]);
+        for q in 0..Q {
+            let xv = xs[q][i];
+            for c in 0..CB {
+                acc[q][c] = madd::<FMA>(xv, wv[c], acc[q][c]);
+            }
         }
     }
 }
@@ -645,8 +698,10 @@ mod tests {
         }
     }
 
-    /// Every channel block (64 … 1), both strides, borders everywhere.
-    const SHAPES: [ConvShape; 8] = [
+    /// Every channel block (32 … 1), both strides, borders everywhere, and
+    /// rows of taps taken whole (`w: 20`: pixels 8..16 of a row).
+    const SHAPES: [ConvShape; 9] = [
+        ConvShape { batch: 2, h: 4, w: 20, cin: 8, cout: 8, k: 3, stride: 1 },
         ConvShape { batch: 2, h: 3, w: 5, cin: 8, cout: 64, k: 1, stride: 1 },
         ConvShape { batch: 2, h: 5, w: 9, cin: 8, cout: 6, k: 3, stride: 1 },
         ConvShape { batch: 2, h: 6, w: 5, cin: 3, cout: 8, k: 3, stride: 1 },
