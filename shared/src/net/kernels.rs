@@ -121,13 +121,20 @@ impl Epilogue<'_> {
     pub const NONE: Self = Self { residual: None, relu: false };
 }
 
-/// `y[b, oy, ox, co] = bias[co] + Σ x[b, iy, ix, ci] · weight[ky, kx, ci, co]`,
+/// `y[b, oy, ox, co] = bias[co] + Σ x[b, iy, ix, ci] · weight[co, ci, ky, kx]`,
 /// then the `epilogue`. `x`: `[batch, h, w, cin]`, `weight`: `[cout, cin,
 /// k, k]`, `bias`: `[cout]` → `[batch, oh, ow, cout]`.
 pub fn conv2d(x: &[f32], weight: &[f32], bias: &[f32], s: ConvShape, epilogue: Epilogue) -> Vec<f32> {
+    assert_eq!(weight.len(), s.k * s.k * s.cin * s.cout, "weight of {s:?}");
+    let taps = s.k * s.k;
+    let packed = pack_blocks(&s, |co, ci, t| weight[(co * s.cin + ci) * taps + t]);
+    conv2d_packed(x, &packed, bias, s, epilogue)
+}
+
+/// [`conv2d`] with the weights already in [`pack_blocks`]'s layout.
+fn conv2d_packed(x: &[f32], weight: &[f32], bias: &[f32], s: ConvShape, epilogue: Epilogue) -> Vec<f32> {
     assert!(s.supported(), "unsupported convolution {s:?}");
     assert_eq!(x.len(), s.input_len(), "input of {s:?}");
-    assert_eq!(weight.len(), s.k * s.k * s.cin * s.cout, "weight of {s:?}");
     assert_eq!(bias.len(), s.cout, "bias of {s:?}");
     if let Some(r) = epilogue.residual {
         assert_eq!(r.len(), s.output_len(), "residual of {s:?}");
@@ -138,7 +145,6 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: &[f32], s: ConvShape, epilogue: E
         return out;
     }
     let zeros = vec![0.0; s.k * s.cin];
-    let weight = &pack_blocks(weight, &s);
     let row = |r: usize, out: &mut [f32]| {
         let (b, oy) = (r / oh, r % oh);
         let image = &x[b * s.h * s.w * s.cin..][..s.h * s.w * s.cin];
@@ -167,19 +173,14 @@ pub fn conv2d_grad_input(grad: &[f32], weight: &[f32], s: ConvShape) -> Vec<f32>
     assert_eq!(grad.len(), s.output_len(), "output gradient of {s:?}");
     let (oh, ow) = s.out_hw();
     let (k, cin, cout) = (s.k, s.cin, s.cout);
+    assert_eq!(weight.len(), k * k * cin * cout, "weight of {s:?}");
     // A stride-1 convolution's input gradient is the convolution of the
-    // output gradient with the kernel flipped and its channels swapped.
-    let mut flipped = vec![0.0; weight.len()];
-    for co in 0..cout {
-        for ci in 0..cin {
-            for t in 0..k * k {
-                flipped[(ci * cout + co) * k * k + k * k - 1 - t] = weight[(co * cin + ci) * k * k + t];
-            }
-        }
-    }
-    let zeros = vec![0.0; cin];
+    // output gradient with the kernel flipped and its channels swapped,
+    // packed straight from `weight`.
     let back = ConvShape { batch: s.batch, h: oh, w: ow, cin: cout, cout: cin, k, stride: 1 };
-    let dense = conv2d(grad, &flipped, &zeros, back, Epilogue::NONE);
+    let taps = k * k;
+    let flipped = pack_blocks(&back, |ci, co, t| weight[(co * cin + ci) * taps + taps - 1 - t]);
+    let dense = conv2d_packed(grad, &flipped, &vec![0.0; cin], back, Epilogue::NONE);
     if s.stride == 1 {
         return dense;
     }
@@ -247,18 +248,16 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
     (unpack_blocks(&total, &s), bias)
 }
 
-/// `[cout, cin, k, k]` → `[cout / CB, k, k, cin, CB]` (`CB` = [`block`]):
-/// each block of output channels' weights contiguous, in the order the
-/// kernels read them.
-fn pack_blocks(w: &[f32], s: &ConvShape) -> Vec<f32> {
+/// The weights `w(co, ci, tap)` of convolution `s` as `[cout / CB, k, k,
+/// cin, CB]` (`CB` = [`block`]): each block of output channels' weights
+/// contiguous, in the order the kernels read them.
+fn pack_blocks(s: &ConvShape, w: impl Fn(usize, usize, usize) -> f32) -> Vec<f32> {
     let (cb, taps) = (block(s), s.k * s.k);
-    let mut out = vec![0.0; w.len()];
-    for (co, filter) in w.chunks_exact(s.cin * taps).enumerate() {
-        let (j, c) = (co / cb, co % cb);
-        let packed = &mut out[j * taps * s.cin * cb..][..taps * s.cin * cb];
-        for (ci, taps_of) in filter.chunks_exact(taps).enumerate() {
-            for (t, v) in taps_of.iter().enumerate() {
-                packed[(t * s.cin + ci) * cb + c] = *v;
+    let mut out = Vec::with_capacity(taps * s.cin * s.cout);
+    for j in 0..s.cout / cb {
+        for t in 0..taps {
+            for ci in 0..s.cin {
+                out.extend((0..cb).map(|c| w(j * cb + c, ci, t)));
             }
         }
     }
