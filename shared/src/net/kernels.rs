@@ -312,8 +312,9 @@ pub fn upsample2_grad(grad: &[f32], [b, h, w, c]: [usize; 4]) -> Vec<f32> {
 }
 
 /// Input channels up to which [`ConvRow`] takes a row of taps at once
-/// (6–8% off the CPU preset's train step in three alternating pairs of
-/// runs; no gain measured on wide layers).
+/// (applied to every width, 6–8% off the CPU preset's train step in three
+/// alternating pairs of runs, but no gain, at times a loss, on wide layers;
+/// with this cutoff the gain is within the machine's noise).
 const FEW_CHANNELS: usize = 16;
 
 /// Images' weight gradients are summed in this many groups.
@@ -321,7 +322,7 @@ const WEIGHT_CHUNKS: usize = 8;
 
 /// Output channels handled together: the widest block that divides `cout`,
 /// up to 32 with AVX-512 and 16 otherwise. With [`launch`]'s 8 pixels, 32
-/// channels are 16 AVX-512 registers of accumulators: measured best (1.2–1.5×
+/// channels are 16 AVX-512 registers of accumulators: measured best (1.1–1.5×
 /// the throughput of 16 channels on 32- to 256-channel 3×3 layers, where
 /// 64 channels × 4 pixels and 32 × 12 were no better and 16 × 16 worse).
 fn block(s: &ConvShape) -> usize {
