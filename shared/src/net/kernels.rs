@@ -140,7 +140,7 @@ fn conv2d_packed(x: &[f32], weight: &[f32], bias: &[f32], s: ConvShape, epilogue
         assert_eq!(r.len(), s.output_len(), "residual of {s:?}");
     }
     let (oh, ow) = s.out_hw();
-    let mut out = vec![0.0; s.output_len()];
+    let mut out = zeros(s.output_len());
     if out.is_empty() {
         return out;
     }
@@ -186,7 +186,7 @@ pub fn conv2d_grad_input(grad: &[f32], weight: &[f32], s: ConvShape) -> Vec<f32>
     }
     // A strided 1×1 convolution reads every `stride`-th pixel: the gradient
     // goes back to those and the rest get none.
-    let mut out = vec![0.0; s.input_len()];
+    let mut out = zeros(s.input_len());
     for b in 0..s.batch {
         for oy in 0..oh {
             for ox in 0..ow {
@@ -237,10 +237,10 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
         gw
     };
     let chunks = s.batch.div_ceil(per_chunk);
-    let partial = map_indices(chunks, chunk);
-    let mut total = vec![0.0; wlen + s.cout];
-    for p in &partial {
-        for (t, v) in total.iter_mut().zip(p) {
+    let mut partial = map_indices(chunks, chunk).into_iter();
+    let mut total = partial.next().unwrap_or_else(|| vec![0.0; wlen + s.cout]);
+    for p in partial {
+        for (t, v) in total.iter_mut().zip(&p) {
             *t += v;
         }
     }
@@ -251,24 +251,26 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
 /// The weights `w(co, ci, tap)` of convolution `s` as `[cout / CB, k, k,
 /// cin, CB]` (`CB` = [`block`]): each block of output channels' weights
 /// contiguous, in the order the kernels read them.
-fn pack_blocks(s: &ConvShape, w: impl Fn(usize, usize, usize) -> f32) -> Vec<f32> {
+fn pack_blocks(s: &ConvShape, w: impl Fn(usize, usize, usize) -> f32 + Sync + Send) -> Vec<f32> {
     let (cb, taps) = (block(s), s.k * s.k);
-    let mut out = Vec::with_capacity(taps * s.cin * s.cout);
-    for j in 0..s.cout / cb {
-        for t in 0..taps {
-            for ci in 0..s.cin {
-                out.extend((0..cb).map(|c| w(j * cb + c, ci, t)));
+    let mut out = zeros(taps * s.cin * s.cout);
+    for_each_chunk(&mut out, taps * s.cin * cb, |j, block| {
+        for (t, tap) in block.chunks_exact_mut(s.cin * cb).enumerate() {
+            for (ci, row) in tap.chunks_exact_mut(cb).enumerate() {
+                for (c, v) in row.iter_mut().enumerate() {
+                    *v = w(j * cb + c, ci, t);
+                }
             }
         }
-    }
+    });
     out
 }
 
 /// The inverse of [`pack_blocks`].
 fn unpack_blocks(packed: &[f32], s: &ConvShape) -> Vec<f32> {
     let (cb, taps) = (block(s), s.k * s.k);
-    let mut out = vec![0.0; packed.len()];
-    for (co, filter) in out.chunks_exact_mut(s.cin * taps).enumerate() {
+    let mut out = zeros(packed.len());
+    for_each_chunk(&mut out, s.cin * taps, |co, filter| {
         let (j, c) = (co / cb, co % cb);
         let block = &packed[j * taps * s.cin * cb..][..taps * s.cin * cb];
         for (ci, taps_of) in filter.chunks_exact_mut(taps).enumerate() {
@@ -276,7 +278,7 @@ fn unpack_blocks(packed: &[f32], s: &ConvShape) -> Vec<f32> {
                 *v = block[(t * s.cin + ci) * cb + c];
             }
         }
-    }
+    });
     out
 }
 
@@ -495,10 +497,13 @@ fn weight_grad_pixels<const CB: usize, const Q: usize, const FMA: bool>(
 
 /// Bilinear ×2 along the middle axis of `[outer, n, inner]`.
 fn upsample_axis(x: &[f32], outer: usize, n: usize, inner: usize) -> Vec<f32> {
-    let mut out = vec![0.0; 2 * x.len()];
-    for o in 0..outer {
+    assert_eq!(x.len(), outer * n * inner, "upsample_axis");
+    let mut out = zeros(2 * x.len());
+    if out.is_empty() {
+        return out;
+    }
+    for_each_chunk(&mut out, 2 * n * inner, |o, dst| {
         let src = &x[o * n * inner..][..n * inner];
-        let dst = &mut out[o * 2 * n * inner..][..2 * n * inner];
         for i in 0..n {
             let (prev, next) = (i.saturating_sub(1), (i + 1).min(n - 1));
             let (at, before, after) =
@@ -509,16 +514,19 @@ fn upsample_axis(x: &[f32], outer: usize, n: usize, inner: usize) -> Vec<f32> {
                 odd[e] = 0.75 * at[e] + 0.25 * after[e];
             }
         }
-    }
+    });
     out
 }
 
 /// The adjoint of [`upsample_axis`]: `[outer, 2n, inner]` → `[outer, n, inner]`.
 fn upsample_axis_grad(g: &[f32], outer: usize, n: usize, inner: usize) -> Vec<f32> {
-    let mut out = vec![0.0; g.len() / 2];
-    for o in 0..outer {
+    assert_eq!(g.len(), outer * 2 * n * inner, "upsample_axis_grad");
+    let mut out = zeros(g.len() / 2);
+    if out.is_empty() {
+        return out;
+    }
+    for_each_chunk(&mut out, n * inner, |o, dst| {
         let src = &g[o * 2 * n * inner..][..2 * n * inner];
-        let dst = &mut out[o * n * inner..][..n * inner];
         for i in 0..n {
             let (prev, next) = (i.saturating_sub(1), (i + 1).min(n - 1));
             let (even, odd) = src[2 * i * inner..][..2 * inner].split_at(inner);
@@ -528,7 +536,7 @@ fn upsample_axis_grad(g: &[f32], outer: usize, n: usize, inner: usize) -> Vec<f3
                 dst[next * inner + e] += 0.25 * odd[e];
             }
         }
-    }
+    });
     out
 }
 
@@ -593,6 +601,20 @@ fn has_avx512() -> bool {
 #[cfg(not(target_arch = "x86_64"))]
 fn has_avx512() -> bool {
     false
+}
+
+/// `n` zeros, written on every core with the `parallel` feature: a fresh
+/// output buffer is otherwise one core's memset while the others wait.
+fn zeros(n: usize) -> Vec<f32> {
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        let mut v = Vec::with_capacity(n);
+        v.par_extend(rayon::iter::repeat_n(0.0, n).with_min_len(1 << 14));
+        v
+    }
+    #[cfg(not(feature = "parallel"))]
+    vec![0.0; n]
 }
 
 /// `f(i, chunk)` for each `len`-long chunk of `out`, on every core with

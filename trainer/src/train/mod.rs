@@ -10,3 +10,4 @@ pub mod plots;
 pub mod run;
 pub mod rundir;
 pub mod step;
+pub mod warm;

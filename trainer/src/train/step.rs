@@ -7,6 +7,8 @@ use burn::prelude::*;
 use dqrm_shared::env::Primitive;
 use dqrm_shared::net::PickPlaceNet;
 
+use super::warm::warm;
+
 /// A batch, already encoded: inputs are `[B, C, H, W]` row-major floats.
 pub struct Batch {
     pub states: Vec<f32>,
@@ -59,8 +61,19 @@ pub fn max_next_q(target: &PickPlaceNet, batch: &Batch, device: &Device) -> Vec<
 }
 
 /// One Adam step on `net` (on an autodiff device); returns the updated
-/// network and the loss.
+/// network and the loss. The pool's workers are kept awake through it
+/// ([`warm`]).
 pub fn train_step(
+    net: PickPlaceNet,
+    target: Option<&PickPlaceNet>,
+    optimizer: &mut ModuleOptimizer,
+    batch: &Batch,
+    config: StepConfig,
+) -> (PickPlaceNet, StepStats) {
+    warm(|| update(net, target, optimizer, batch, config))
+}
+
+fn update(
     net: PickPlaceNet,
     target: Option<&PickPlaceNet>,
     optimizer: &mut ModuleOptimizer,
