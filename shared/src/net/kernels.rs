@@ -140,7 +140,7 @@ fn conv2d_packed(x: &[f32], weight: &[f32], bias: &[f32], s: ConvShape, epilogue
         assert_eq!(r.len(), s.output_len(), "residual of {s:?}");
     }
     let (oh, ow) = s.out_hw();
-    let mut out = zeros(s.output_len());
+    let mut out = zeroed(s.output_len());
     if out.is_empty() {
         return out;
     }
@@ -186,7 +186,7 @@ pub fn conv2d_grad_input(grad: &[f32], weight: &[f32], s: ConvShape) -> Vec<f32>
     }
     // A strided 1×1 convolution reads every `stride`-th pixel: the gradient
     // goes back to those and the rest get none.
-    let mut out = zeros(s.input_len());
+    let mut out = zeroed(s.input_len());
     for b in 0..s.batch {
         for oy in 0..oh {
             for ox in 0..ow {
@@ -253,7 +253,7 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
 /// contiguous, in the order the kernels read them.
 fn pack_blocks(s: &ConvShape, w: impl Fn(usize, usize, usize) -> f32 + Sync + Send) -> Vec<f32> {
     let (cb, taps) = (block(s), s.k * s.k);
-    let mut out = zeros(taps * s.cin * s.cout);
+    let mut out = zeroed(taps * s.cin * s.cout);
     for_each_chunk(&mut out, taps * s.cin * cb, |j, block| {
         for (t, tap) in block.chunks_exact_mut(s.cin * cb).enumerate() {
             for (ci, row) in tap.chunks_exact_mut(cb).enumerate() {
@@ -269,7 +269,7 @@ fn pack_blocks(s: &ConvShape, w: impl Fn(usize, usize, usize) -> f32 + Sync + Se
 /// The inverse of [`pack_blocks`].
 fn unpack_blocks(packed: &[f32], s: &ConvShape) -> Vec<f32> {
     let (cb, taps) = (block(s), s.k * s.k);
-    let mut out = zeros(packed.len());
+    let mut out = zeroed(packed.len());
     for_each_chunk(&mut out, s.cin * taps, |co, filter| {
         let (j, c) = (co / cb, co % cb);
         let block = &packed[j * taps * s.cin * cb..][..taps * s.cin * cb];
@@ -498,7 +498,7 @@ fn weight_grad_pixels<const CB: usize, const Q: usize, const FMA: bool>(
 /// Bilinear ×2 along the middle axis of `[outer, n, inner]`.
 fn upsample_axis(x: &[f32], outer: usize, n: usize, inner: usize) -> Vec<f32> {
     assert_eq!(x.len(), outer * n * inner, "upsample_axis");
-    let mut out = zeros(2 * x.len());
+    let mut out = zeroed(2 * x.len());
     if out.is_empty() {
         return out;
     }
@@ -521,7 +521,7 @@ fn upsample_axis(x: &[f32], outer: usize, n: usize, inner: usize) -> Vec<f32> {
 /// The adjoint of [`upsample_axis`]: `[outer, 2n, inner]` → `[outer, n, inner]`.
 fn upsample_axis_grad(g: &[f32], outer: usize, n: usize, inner: usize) -> Vec<f32> {
     assert_eq!(g.len(), outer * 2 * n * inner, "upsample_axis_grad");
-    let mut out = zeros(g.len() / 2);
+    let mut out = zeroed(g.len() / 2);
     if out.is_empty() {
         return out;
     }
@@ -605,7 +605,7 @@ fn has_avx512() -> bool {
 
 /// `n` zeros, written on every core with the `parallel` feature: a fresh
 /// output buffer is otherwise one core's memset while the others wait.
-fn zeros(n: usize) -> Vec<f32> {
+fn zeroed(n: usize) -> Vec<f32> {
     #[cfg(feature = "parallel")]
     {
         use rayon::prelude::*;

@@ -3,11 +3,12 @@
 //!
 //! A training step is hundreds of short parallel kernels (tens of
 //! microseconds each at the CPU preset) with serial work between them.
-//! Rayon puts an idle worker to sleep after a few microseconds, and waking
-//! it again costs about as long as such a kernel, so by the time it has
-//! woken the kernel is mostly done on one core. [`warm`] spins the other
-//! workers on the pool's queue while `f` runs, as OpenMP's active wait
-//! does: they pick up each kernel's work at once.
+//! Rayon puts an idle worker to sleep after 32 rounds of looking for work
+//! and wakes it with a futex when work arrives; at the CPU preset that came
+//! too late: `perf` put 46% of the samples in the kernels on the worker
+//! running the step and 13% on the other. [`warm`] spins the other workers
+//! on the pool's queue while `f` runs, as OpenMP's active wait does: they
+//! pick up each kernel's work at once.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
