@@ -13,6 +13,8 @@
 //! and with rayon (feature `parallel`) rows and images run on every core.
 //! Every sum has a fixed order, so results do not depend on the thread count.
 
+mod winograd;
+
 /// One square convolution over NHWC data: kernel `k` with padding `k / 2`
 /// and stride `stride`; `h × w` is the input size.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -138,6 +140,9 @@ fn conv2d_packed(x: &[f32], weight: &[f32], bias: &[f32], s: ConvShape, epilogue
     assert_eq!(bias.len(), s.cout, "bias of {s:?}");
     if let Some(r) = epilogue.residual {
         assert_eq!(r.len(), s.output_len(), "residual of {s:?}");
+    }
+    if winograd::applies(&s) && s.output_len() > 0 {
+        return winograd::conv3x3(x, weight, bias, s, epilogue);
     }
     let (oh, ow) = s.out_hw();
     let mut out = zeroed(s.output_len());
@@ -644,12 +649,12 @@ fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T
 mod tests {
     use super::*;
 
-    fn noise(n: usize, seed: usize) -> Vec<f32> {
+    pub(super) fn noise(n: usize, seed: usize) -> Vec<f32> {
         (0..n).map(|i| (((i + seed) * 2654435761) % 1997) as f32 / 1997.0 - 0.5).collect()
     }
 
     /// The definition, one multiply–add at a time.
-    fn naive_conv(x: &[f32], w: &[f32], bias: &[f32], s: ConvShape) -> Vec<f32> {
+    pub(super) fn naive_conv(x: &[f32], w: &[f32], bias: &[f32], s: ConvShape) -> Vec<f32> {
         let (oh, ow) = s.out_hw();
         let mut out = vec![0.0; s.output_len()];
         for b in 0..s.batch {
@@ -713,7 +718,7 @@ mod tests {
         a.iter().zip(b).map(|(x, y)| *x as f64 * *y as f64).sum()
     }
 
-    fn assert_close(got: &[f32], want: &[f32], what: &str) {
+    pub(super) fn assert_close(got: &[f32], want: &[f32], what: &str) {
         assert_eq!(got.len(), want.len(), "{what}: length");
         for (i, (g, w)) in got.iter().zip(want).enumerate() {
             assert!((g - w).abs() <= 1e-4 * (1.0 + w.abs()), "{what}[{i}]: {g} vs {w}");
