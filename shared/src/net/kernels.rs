@@ -212,6 +212,9 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
     assert_eq!(grad.len(), s.output_len(), "output gradient of {s:?}");
     let (oh, ow) = s.out_hw();
     let wlen = s.k * s.k * s.cin * s.cout;
+    if winograd::grad_applies(&s) {
+        return (winograd::grad_weight3x3(x, grad, s), bias_grad(grad, s.cout));
+    }
     // Images in a fixed number of chunks, each summed on its own, then the
     // chunks in order: the same sums whatever the thread count.
     let per_chunk = s.batch.div_ceil(WEIGHT_CHUNKS).max(1);
@@ -251,6 +254,17 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
     }
     let bias = total.split_off(wlen);
     (unpack_blocks(&total, &s), bias)
+}
+
+/// `Σ grad` over every pixel of the batch, in order.
+fn bias_grad(grad: &[f32], cout: usize) -> Vec<f32> {
+    let mut sum = vec![0.0; cout];
+    for g_px in grad.chunks_exact(cout) {
+        for (a, g) in sum.iter_mut().zip(g_px) {
+            *a += g;
+        }
+    }
+    sum
 }
 
 /// The weights `w(co, ci, tap)` of convolution `s` as `[cout / CB, k, k,
@@ -686,7 +700,7 @@ mod tests {
 
     /// The gradients by their definition: every multiply–add of the
     /// convolution sends `g · w` back to its input and `g · x` to its weight.
-    fn naive_grads(x: &[f32], w: &[f32], g: &[f32], s: ConvShape) -> (Vec<f32>, Vec<f32>) {
+    pub(super) fn naive_grads(x: &[f32], w: &[f32], g: &[f32], s: ConvShape) -> (Vec<f32>, Vec<f32>) {
         let (oh, ow) = s.out_hw();
         let (mut gx, mut gw) = (vec![0.0f64; x.len()], vec![0.0f64; w.len()]);
         for b in 0..s.batch {

@@ -15,6 +15,10 @@
 //! rounding (the transforms' sums are exact in real numbers), and every sum
 //! has a fixed order, so it does not depend on the thread count.
 
+mod grad;
+
+pub(super) use grad::{applies as grad_applies, grad_weight3x3};
+
 use super::{block, for_each_chunk, launch, rows_madd, zeroed, ConvShape, Epilogue, Kernel};
 
 /// Output pixels per tile side, and the input tile's side.
@@ -57,7 +61,7 @@ pub(super) fn applies(s: &ConvShape) -> bool {
 /// tiles are transformed once for all, and the cores share out the blocks
 /// of output channels, each transforming just its block's weights.
 pub(super) fn conv3x3(x: &[f32], packed: &[f32], bias: &[f32], s: ConvShape, epilogue: Epilogue) -> Vec<f32> {
-    assert!(applies(&s), "not a Winograd convolution: {s:?}");
+    assert!(s.k == 3 && s.stride == 1, "not a 3×3 stride-1 convolution: {s:?}");
     if E * s.cin * s.cout * std::mem::size_of::<f32>() <= SHARED_WEIGHT_BYTES {
         narrow(x, packed, bias, s, epilogue)
     } else {
@@ -531,9 +535,14 @@ mod tests {
             let epilogue = Epilogue { residual: Some(&residual), relu: true };
             let got = narrow(&x, &packed, &bias, s, epilogue);
             assert_close(&got, &want, &format!("narrow {s:?}"));
+            // The two schedules compute each value the same way: the same
+            // bits, however the tile rows are grouped.
             for group_bytes in [1, 100_000, GROUP_BYTES] {
-                let got = wide(&x, &packed, &bias, s, epilogue, group_bytes);
-                assert_close(&got, &want, &format!("wide {s:?}, groups of {group_bytes} bytes"));
+                assert_eq!(
+                    wide(&x, &packed, &bias, s, epilogue, group_bytes),
+                    got,
+                    "wide {s:?}, groups of {group_bytes}"
+                );
             }
         }
     }
