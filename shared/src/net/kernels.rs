@@ -212,7 +212,7 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
     assert_eq!(grad.len(), s.output_len(), "output gradient of {s:?}");
     let (oh, ow) = s.out_hw();
     let wlen = s.k * s.k * s.cin * s.cout;
-    if winograd::grad_applies(&s) {
+    if winograd::applies(&s) {
         return (winograd::grad_weight3x3(x, grad, s), bias_grad(grad, s.cout));
     }
     // Images in a fixed number of chunks, each summed on its own, then the
@@ -225,7 +225,7 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
         let images = c * per_chunk..((c + 1) * per_chunk).min(s.batch);
         // Within a chunk, the blocks of output channels run in parallel too
         // (a batch of one still uses every core): each owns its packed rows.
-        let mut gw = vec![0.0; wlen + s.cout];
+        let mut gw = zeroed(wlen + s.cout);
         let (gw_w, gw_b) = gw.split_at_mut(wlen);
         for_each_chunk(gw_w, s.k * s.k * s.cin * block(&s), |j, acc| {
             for b in images.clone() {
@@ -646,6 +646,28 @@ fn for_each_chunk(out: &mut [f32], len: usize, f: impl Fn(usize, &mut [f32]) + S
     }
     #[cfg(not(feature = "parallel"))]
     out.chunks_mut(len).enumerate().for_each(|(i, c)| f(i, c));
+}
+
+/// [`for_each_chunk`] with state that `init` makes (scratch buffers): the
+/// chunks go in a few runs per core, one state for each run, passed to `f`
+/// by reference. Which chunks share a state does not change the result.
+fn for_each_chunk_with<S>(
+    out: &mut [f32],
+    len: usize,
+    init: impl Fn() -> S + Sync + Send,
+    f: impl Fn(&mut S, usize, &mut [f32]) + Sync + Send,
+) {
+    #[cfg(feature = "parallel")]
+    let runs = 4 * rayon::current_num_threads();
+    #[cfg(not(feature = "parallel"))]
+    let runs = 1;
+    let per_run = out.len().div_ceil(len).div_ceil(runs).max(1);
+    for_each_chunk(out, per_run * len, |run, chunks| {
+        let mut state = init();
+        for (i, c) in chunks.chunks_mut(len).enumerate() {
+            f(&mut state, run * per_run + i, c);
+        }
+    });
 }
 
 /// `(0..n).map(f)`, in order, on every core with the `parallel` feature.

@@ -17,9 +17,9 @@
 
 mod grad;
 
-pub(super) use grad::{applies as grad_applies, grad_weight3x3};
+pub(super) use grad::grad_weight3x3;
 
-use super::{block, for_each_chunk, launch, rows_madd, zeroed, ConvShape, Epilogue, Kernel};
+use super::{block, for_each_chunk, for_each_chunk_with, launch, rows_madd, zeroed, ConvShape, Epilogue, Kernel};
 
 /// Output pixels per tile side, and the input tile's side.
 const M: usize = 4;
@@ -78,12 +78,13 @@ fn narrow(x: &[f32], packed: &[f32], bias: &[f32], s: ConvShape, epilogue: Epilo
     let unit = unit_rows(&s);
     let tw = s.w.div_ceil(M);
     let residual = epilogue.residual;
-    for_each_chunk(&mut out, unit_len(&s), |i, out| {
+    let n_max = BLOCK_TILES.min(unit * tw);
+    // Each task's transformed tiles, made once per thread's run of tasks.
+    let scratch = || (vec![0.0; n_max * E * s.cin], vec![0.0; E * n_max * s.cout]);
+    for_each_chunk_with(&mut out, unit_len(&s), scratch, |(v, m), i, out| {
         let (first, tiles) = (i * unit, unit * tw);
         let base = out_rows(&s, first).start * s.w * s.cout;
         let residual = residual.map(|r| &r[base..][..out.len()]);
-        let n_max = BLOCK_TILES.min(tiles);
-        let (mut v, mut m) = (vec![0.0; n_max * E * s.cin], vec![0.0; E * n_max * s.cout]);
         for start in (0..tiles).step_by(n_max) {
             let block = start..(start + n_max).min(tiles);
             let n = block.len();
@@ -131,10 +132,12 @@ fn wide(x: &[f32], packed: &[f32], bias: &[f32], s: ConvShape, epilogue: Epilogu
         });
         let v = &*v;
         let m = &mut m[..E * n * s.cout];
-        for_each_chunk(m, E * n * cb, |j, m| {
-            let mut u = vec![0.0; E * s.cin * cb];
-            transform_block(packed, &s, j, &mut u);
-            launch(TileProducts { v, u: &u, s: &s, blocks: 1, m }, &s);
+        // Each task's block of transformed weights, in a buffer made once
+        // per thread's run of tasks.
+        let scratch = || vec![0.0; E * s.cin * cb];
+        for_each_chunk_with(m, E * n * cb, scratch, |u, j, m| {
+            transform_block(packed, &s, j, u);
+            launch(TileProducts { v, u, s: &s, blocks: 1, m }, &s);
         });
         let at = Products { m, n };
         let unit_len = unit_len(&s);

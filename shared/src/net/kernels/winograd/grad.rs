@@ -3,7 +3,7 @@
 //! gradient `dY` gives `dZ = A dY Aᵀ`, then `dU = Σ_tiles dZ ⊙ V` (36
 //! products of `cin × tiles` by `tiles × cout`) and `dg = Gᵀ dU G`.
 
-use super::super::{block, for_each_chunk, launch, unpack_blocks, ConvShape, Kernel};
+use super::super::{block, for_each_chunk, launch, unpack_blocks, zeroed, ConvShape, Kernel};
 use super::{vectorized, InputTile, Pass, E, GROUP_BYTES, L, M, T};
 
 /// The gradient of the convolution `s` (see [`super::applies`]) with
@@ -13,17 +13,6 @@ pub(in super::super) fn grad_weight3x3(x: &[f32], grad: &[f32], s: ConvShape) ->
     grad_weight_in_groups(x, grad, s, GROUP_BYTES)
 }
 
-/// Transformed weight gradients up to this size go through Winograd. The
-/// paper preset's 512-channel layer (38 MB of them) ran 6× slower than the
-/// direct kernel, for a reason not yet found, and stays direct; its
-/// 64- to 256-channel layers ran 1.2–2× faster.
-const MAX_WEIGHT_BYTES: usize = 10 << 20;
-
-/// Whether [`grad_weight3x3`] computes the weight gradient of `s`.
-pub(in super::super) fn applies(s: &ConvShape) -> bool {
-    super::applies(s) && E * s.cin * s.cout * std::mem::size_of::<f32>() <= MAX_WEIGHT_BYTES
-}
-
 fn grad_weight_in_groups(x: &[f32], grad: &[f32], s: ConvShape, group_bytes: usize) -> Vec<f32> {
     assert!(s.k == 3 && s.stride == 1, "not a 3×3 stride-1 convolution: {s:?}");
     let cb = block(&s);
@@ -31,9 +20,10 @@ fn grad_weight_in_groups(x: &[f32], grad: &[f32], s: ConvShape, group_bytes: usi
     let rows = s.batch * s.h.div_ceil(M);
     let row_bytes = E * tw * (s.cin + s.cout) * std::mem::size_of::<f32>();
     let group = (group_bytes / row_bytes).clamp(1, rows);
-    // `dU` as `[cout / CB, 36, cin, CB]`: one task's sum each.
-    let mut du = vec![0.0; E * s.cin * s.cout];
-    let (mut v, mut dz) = (vec![0.0; group * tw * E * s.cin], vec![0.0; group * tw * E * s.cout]);
+    // `dU` as `[36, cout / CB, cin, CB]`: one task's sum each, the tasks of
+    // one `e` next to each other so that `V[·][e]` stays in cache.
+    let mut du = zeroed(E * s.cin * s.cout);
+    let (mut v, mut dz) = (zeroed(group * tw * E * s.cin), zeroed(group * tw * E * s.cout));
     // Groups in order, and within a group the tiles in order: the same sums
     // whatever the thread count.
     for first in (0..rows).step_by(group) {
@@ -53,12 +43,13 @@ fn grad_weight_in_groups(x: &[f32], grad: &[f32], s: ConvShape, group_bytes: usi
         });
         let (v, dz) = (&*v, &*dz);
         for_each_chunk(&mut du, s.cin * cb, |i, acc| {
-            launch(WeightProducts { v, dz, s: &s, j: i / E, e: i % E, acc }, &s);
+            let blocks = s.cout / cb;
+            launch(WeightProducts { v, dz, s: &s, j: i % blocks, e: i / blocks, acc }, &s);
         });
     }
-    let mut packed = vec![0.0; 9 * s.cin * s.cout];
+    let mut packed = zeroed(9 * s.cin * s.cout);
     for_each_chunk(&mut packed, 9 * s.cin * cb, |j, g| {
-        launch(FilterGrad { du: &du[j * E * s.cin * cb..][..E * s.cin * cb], cin: s.cin, g }, &s);
+        launch(FilterGrad { du: &du, j, cin: s.cin, blocks: s.cout / cb, g }, &s);
     });
     unpack_blocks(&packed, &s)
 }
@@ -168,62 +159,68 @@ struct WeightProducts<'a> {
 }
 
 impl Kernel for WeightProducts<'_> {
+    /// `Q` input channels' `CB`-wide rows of `acc` stay in registers while
+    /// every tile's products are added to them, tile by tile in order.
     #[inline(always)]
     fn run<const CB: usize, const Q: usize, const FMA: bool>(mut self) {
-        let tiles = self.v.len() / (E * self.s.cin);
-        let mut t = 0;
-        while t + Q <= tiles {
-            self.tiles::<CB, Q, FMA>(t);
-            t += Q;
+        let cin = self.s.cin;
+        let mut ci = 0;
+        while ci + Q <= cin {
+            self.rows::<CB, Q, FMA>(ci);
+            ci += Q;
         }
-        for t in t..tiles {
-            self.tiles::<CB, 1, FMA>(t);
+        for ci in ci..cin {
+            self.rows::<CB, 1, FMA>(ci);
         }
     }
 }
 
 impl WeightProducts<'_> {
-    /// Tiles `t..t + Q`: each row of `acc` loaded once takes `Q` tiles'
-    /// products.
+    /// Rows `ci..ci + Q` of `acc`.
     #[inline(always)]
-    fn tiles<const CB: usize, const Q: usize, const FMA: bool>(&mut self, t: usize) {
+    fn rows<const CB: usize, const Q: usize, const FMA: bool>(&mut self, ci: usize) {
         let (cin, cout, e) = (self.s.cin, self.s.cout, self.e);
-        let mut gv = [[0.0f32; CB]; Q];
-        let mut xs = [&self.v[..0]; Q];
-        for q in 0..Q {
-            gv[q].copy_from_slice(&self.dz[((t + q) * E + e) * cout + self.j * CB..][..CB]);
-            xs[q] = &self.v[((t + q) * E + e) * cin..][..cin];
+        let tiles = self.v.len() / (E * cin);
+        let mut acc = [[0.0f32; CB]; Q];
+        for (q, a) in acc.iter_mut().enumerate() {
+            a.copy_from_slice(&self.acc[(ci + q) * CB..][..CB]);
         }
-        for (ci, row) in self.acc.chunks_exact_mut(CB).enumerate().take(cin) {
-            let mut r = [0.0f32; CB];
-            r.copy_from_slice(row);
+        for t in 0..tiles {
+            let mut g = [0.0f32; CB];
+            g.copy_from_slice(&self.dz[(t * E + e) * cout + self.j * CB..][..CB]);
+            let x = &self.v[(t * E + e) * cin + ci..][..Q];
             for q in 0..Q {
-                let xv = xs[q][ci];
+                let xv = x[q];
                 for c in 0..CB {
-                    r[c] = super::super::madd::<FMA>(xv, gv[q][c], r[c]);
+                    acc[q][c] = super::super::madd::<FMA>(xv, g[c], acc[q][c]);
                 }
             }
-            row.copy_from_slice(&r);
+        }
+        for (q, a) in acc.iter().enumerate() {
+            self.acc[(ci + q) * CB..][..CB].copy_from_slice(a);
         }
     }
 }
 
-/// `dg = Gᵀ dU G` of one block of output channels: `du` is `[36, cin, CB]`,
-/// `g` [`super::super::pack_blocks`]' `[3, 3, cin, CB]`.
+/// `dg = Gᵀ dU G` of block `j` of output channels: `du` is `[36, blocks,
+/// cin, CB]`, `g` [`super::super::pack_blocks`]' `[3, 3, cin, CB]` of the
+/// block.
 struct FilterGrad<'a> {
     du: &'a [f32],
+    j: usize,
     cin: usize,
+    blocks: usize,
     g: &'a mut [f32],
 }
 
 impl Kernel for FilterGrad<'_> {
     #[inline(always)]
     fn run<const CB: usize, const Q: usize, const FMA: bool>(self) {
-        let Self { du, cin, g } = self;
+        let Self { du, j, cin, blocks, g } = self;
         for ci in 0..cin {
             let mut d = [[[0.0f32; CB]; T]; T];
             for (e, v) in d.as_flattened_mut().iter_mut().enumerate() {
-                v.copy_from_slice(&du[(e * cin + ci) * CB..][..CB]);
+                v.copy_from_slice(&du[((e * blocks + j) * cin + ci) * CB..][..CB]);
             }
             let mut cols = [[[0.0f32; CB]; T]; 3];
             for x in 0..T {
