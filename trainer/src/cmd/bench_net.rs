@@ -18,7 +18,7 @@ pub fn run(preset: NetPreset, res: Resolution, channels: usize, batch: usize, re
     let train_device = device.clone().autodiff();
     train_device.seed(0);
     let mut net = PickPlaceNet::new(&config, &train_device);
-    let mut optimizer = burn::optim::AdamConfig::new().init();
+    let mut optimizer = crate::train::adam::optimizer();
     let per = channels * h * w;
     let noise = |k: usize| (0..k).map(|i| ((i * 2654435761) % 1000) as f32 / 1000.0).collect::<Vec<f32>>();
     let b = Batch {

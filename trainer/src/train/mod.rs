@@ -2,6 +2,7 @@
 //! agent, the batch update, evaluation, runs on disk and plots. The loop
 //! itself is `run::train`.
 
+pub mod adam;
 pub mod agent;
 pub mod buffer;
 pub mod config;

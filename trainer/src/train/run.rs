@@ -69,7 +69,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
     };
     let net_config = config.fcn(spec.channels());
     let mut net = PickPlaceNet::new(&net_config, &train_device);
-    let mut optimizer = burn::optim::AdamConfig::new().init();
+    let mut optimizer = crate::train::adam::optimizer();
     let mut progress = Progress::default();
     if resume {
         (net, optimizer, progress) = load_latest(run, &train_device, optimizer)?;

@@ -1,0 +1,260 @@
+//! Adam, as burn's `Adam` computes it and with burn's state (so checkpoints
+//! are the same files), but on the CPU in one pass per parameter spread over
+//! every core. Burn's Flex backend runs each of Adam's ten element-wise
+//! operations as its own single-threaded pass over the parameter: for the
+//! paper preset's 2 × 9.8 M parameters that was 0.11–0.14 s of each train
+//! step. Other devices (a GPU) keep burn's `Adam` itself.
+
+use burn::backend::flex::FlexTensor;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{backend_extension, Backend, Dispatch, DispatchDevice, Flex};
+use burn::optim::{Adam, AdamConfig, AdamState, AdaptiveMomentumState, LearningRate, ModuleOptimizer, Optimizer};
+use burn::prelude::*;
+use rayon::prelude::*;
+
+/// Burn's `AdamConfig` defaults, named once here.
+const BETA_1: f32 = 0.9;
+const BETA_2: f32 = 0.999;
+const EPSILON: f32 = 1e-5;
+
+/// The optimizer of every training run (no weight decay, no clipping).
+pub fn optimizer() -> ModuleOptimizer {
+    let config = AdamConfig::new().with_beta_1(BETA_1).with_beta_2(BETA_2).with_epsilon(EPSILON);
+    ModuleOptimizer::from(FusedAdam { burn: config.build() })
+}
+
+/// The scalars of one step (see [`Step::apply`]).
+#[derive(Clone, Copy, Debug)]
+struct Step {
+    lr: f32,
+    /// `√(1 − β₂ᵗ) / (1 − β₁ᵗ)`.
+    combined: f32,
+    /// `ε · √(1 − β₂ᵗ)`.
+    epsilon: f32,
+}
+
+impl Step {
+    fn at(time: usize, lr: LearningRate) -> Self {
+        let t = time as i32;
+        let bias_correction2_sqrt = (1.0 - BETA_2.powi(t)).sqrt();
+        Self {
+            lr: lr as f32,
+            combined: bias_correction2_sqrt / (1.0 - BETA_1.powi(t)),
+            epsilon: EPSILON * bias_correction2_sqrt,
+        }
+    }
+}
+
+#[derive(Clone)]
+struct FusedAdam {
+    /// For devices other than Flex.
+    burn: Adam,
+}
+
+impl Optimizer for FusedAdam {
+    type State<const D: usize> = AdamState<D>;
+
+    fn step<const D: usize>(
+        &self,
+        lr: LearningRate,
+        tensor: Tensor<D>,
+        grad: Tensor<D>,
+        state: Option<AdamState<D>>,
+    ) -> (Tensor<D>, Option<AdamState<D>>) {
+        if !matches!(tensor.device().inner().as_dispatch(), DispatchDevice::Flex(_)) {
+            return self.burn.step(lr, tensor, grad, state);
+        }
+        let moments = state.map(|s| (s.momentum.time, s.momentum.moment_1, s.momentum.moment_2));
+        let time = moments.as_ref().map_or(1, |m| m.0 + 1);
+        let k = Step::at(time, lr);
+        let (param, grad) = (tensor.into_dispatch(), grad.into_dispatch());
+        let (p, m1, m2) = match moments {
+            None => <Dispatch as AdamBackend>::adam_first(param, grad, k.lr, k.combined, k.epsilon),
+            Some((_, m1, m2)) => <Dispatch as AdamBackend>::adam_next(
+                param,
+                grad,
+                m1.into_dispatch(),
+                m2.into_dispatch(),
+                k.lr,
+                k.combined,
+                k.epsilon,
+            ),
+        };
+        let [p, m1, m2] = [p, m1, m2].map(Tensor::<D>::from_dispatch);
+        (p, Some(AdamState::new(AdaptiveMomentumState::new(time, m1, m2))))
+    }
+
+    fn to_device<const D: usize>(mut state: AdamState<D>, device: &Device) -> AdamState<D> {
+        state.momentum = state.momentum.to_device(device);
+        state
+    }
+}
+
+/// The fused step as a burn backend extension over Flex.
+#[backend_extension(Flex)]
+trait AdamBackend: Backend {
+    /// The first step (no moments yet): `(param, moment_1, moment_2)`.
+    fn adam_first(
+        param: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        lr: f32,
+        combined: f32,
+        epsilon: f32,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>);
+
+    /// A later step.
+    #[allow(clippy::too_many_arguments)]
+    fn adam_next(
+        param: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        moment_1: FloatTensor<Self>,
+        moment_2: FloatTensor<Self>,
+        lr: f32,
+        combined: f32,
+        epsilon: f32,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>);
+}
+
+impl AdamBackend for Flex {
+    fn adam_first(
+        p: FlexTensor,
+        g: FlexTensor,
+        lr: f32,
+        combined: f32,
+        epsilon: f32,
+    ) -> (FlexTensor, FlexTensor, FlexTensor) {
+        let (pv, gv) = (values(&p), values(&g));
+        let step = Step { lr, combined, epsilon };
+        let moments = |i: usize| (gv[i] * (1.0 - BETA_1), (gv[i] * gv[i]) * (1.0 - BETA_2));
+        tensors(&p, adam_values(&pv, moments, step))
+    }
+
+    fn adam_next(
+        p: FlexTensor,
+        g: FlexTensor,
+        m1: FlexTensor,
+        m2: FlexTensor,
+        lr: f32,
+        combined: f32,
+        epsilon: f32,
+    ) -> (FlexTensor, FlexTensor, FlexTensor) {
+        // In place: the parameter and its moments are this step's alone (a
+        // shared buffer is copied first), and fresh buffers would cost a page
+        // fault per 4 KiB.
+        let [mut p, mut m1, mut m2] = [p, m1, m2].map(contiguous);
+        let g = values(&g);
+        let k = Step { lr, combined, epsilon };
+        let (pv, m1v, m2v) = (p.storage_mut::<f32>(), m1.storage_mut::<f32>(), m2.storage_mut::<f32>());
+        let pv = pv.par_chunks_mut(CHUNK);
+        pv.zip(m1v.par_chunks_mut(CHUNK)).zip(m2v.par_chunks_mut(CHUNK)).zip(g.par_chunks(CHUNK)).for_each(
+            |(((p, m1), m2), g)| {
+                for (((p, m1), m2), &g) in p.iter_mut().zip(m1.iter_mut()).zip(m2.iter_mut()).zip(g) {
+                    *m1 = *m1 * BETA_1 + g * (1.0 - BETA_1);
+                    *m2 = *m2 * BETA_2 + (g * g) * (1.0 - BETA_2);
+                    *p = k.apply(*p, *m1, *m2);
+                }
+            },
+        );
+        (p, m1, m2)
+    }
+}
+
+/// Elements per task of the in-place pass.
+const CHUNK: usize = 1 << 14;
+
+impl Step {
+    /// Burn's update of one parameter from its new moments, in burn's order.
+    #[inline(always)]
+    fn apply(self, p: f32, m1: f32, m2: f32) -> f32 {
+        p - ((m1 * self.combined) / (m2.sqrt() + self.epsilon)) * self.lr
+    }
+}
+
+/// `t` with its values contiguous from the start of its storage.
+fn contiguous(t: FlexTensor) -> FlexTensor {
+    if t.as_slice::<f32>().is_some_and(|s| s.len() == t.storage::<f32>().len()) {
+        t
+    } else {
+        t.to_contiguous()
+    }
+}
+
+/// The first step: the moments `(m₁, m₂)` from `moments(i)`, then the
+/// parameters by [`Step::apply`]. Returns the new parameters and moments.
+fn adam_values(
+    p: &[f32],
+    moments: impl Fn(usize) -> (f32, f32) + Sync + Send,
+    k: Step,
+) -> (Vec<f32>, (Vec<f32>, Vec<f32>)) {
+    let (mut m1, mut m2) = (Vec::new(), Vec::new());
+    (0..p.len()).into_par_iter().with_min_len(CHUNK).map(moments).unzip_into_vecs(&mut m1, &mut m2);
+    let mut out = Vec::new();
+    (0..p.len()).into_par_iter().with_min_len(CHUNK).map(|i| k.apply(p[i], m1[i], m2[i])).collect_into_vec(&mut out);
+    (out, (m1, m2))
+}
+
+fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
+    match t.as_slice::<f32>() {
+        Some(s) => std::borrow::Cow::Borrowed(s),
+        None => std::borrow::Cow::Owned(t.to_contiguous().as_slice::<f32>().expect("contiguous f32").to_vec()),
+    }
+}
+
+fn tensors(like: &FlexTensor, (p, (m1, m2)): (Vec<f32>, (Vec<f32>, Vec<f32>))) -> (FlexTensor, FlexTensor, FlexTensor) {
+    let shape = like.layout().shape().to_vec();
+    let t = |v: Vec<f32>| FlexTensor::from_data(TensorData::new(v, shape.clone()));
+    (t(p), t(m1), t(m2))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::nn::conv::{Conv2d, Conv2dConfig};
+    use burn::optim::GradientsParams;
+
+    fn grads(conv: &Conv2d, seed: usize) -> GradientsParams {
+        let device = conv.weight.device();
+        let x: Vec<f32> = (0..2 * 3 * 5 * 5).map(|i| (((i + seed) * 2654435761) % 997) as f32 / 997.0 - 0.5).collect();
+        let x = Tensor::<4>::from_data(TensorData::new(x, [2, 3, 5, 5]), &device);
+        let loss = conv.forward(x).powi_scalar(2).mean();
+        GradientsParams::from_grads(loss.backward(), conv)
+    }
+
+    fn weights(conv: &Conv2d) -> Vec<f32> {
+        conv.weight.val().into_data().try_to_vec::<f32>().expect("f32")
+    }
+
+    /// Three steps of the fused optimizer and of burn's own, from the same
+    /// start: the same bits.
+    #[test]
+    fn steps_equal_burns_adam_bit_for_bit() {
+        let device = Device::flex().autodiff();
+        let start = Conv2dConfig::new([3, 4], [3, 3]).init(&device);
+        let (mut a, mut b) = (start.clone(), start);
+        let (mut fused, mut burn) = (optimizer(), AdamConfig::new().init());
+        for step in 0..3 {
+            a = fused.step(1e-3, a.clone(), grads(&a, step));
+            b = burn.step(1e-3, b.clone(), grads(&b, step));
+            assert_eq!(weights(&a), weights(&b), "step {step}");
+        }
+    }
+
+    /// A state saved by burn's Adam (earlier checkpoints) loads and goes on
+    /// as burn's would.
+    #[test]
+    fn continues_from_burns_saved_state() {
+        let device = Device::flex().autodiff();
+        let mut net = Conv2dConfig::new([3, 4], [3, 3]).init(&device);
+        let mut burn = AdamConfig::new().init();
+        for step in 0..2 {
+            net = burn.step(1e-3, net.clone(), grads(&net, step));
+        }
+        let bytes = burn.to_record().into_bytes().expect("encode");
+        let record = burn::optim::OptimizerRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes.to_vec()))
+            .expect("decode");
+        let mut fused = optimizer().load_record(record);
+        let a = fused.step(1e-3, net.clone(), grads(&net, 2));
+        let b = burn.step(1e-3, net.clone(), grads(&net, 2));
+        assert_eq!(weights(&a), weights(&b));
+    }
+}
