@@ -212,7 +212,7 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
     assert_eq!(grad.len(), s.output_len(), "output gradient of {s:?}");
     let (oh, ow) = s.out_hw();
     let wlen = s.k * s.k * s.cin * s.cout;
-    if winograd::applies(&s) {
+    if winograd::grad_applies(&s) {
         return (winograd::grad_weight3x3(x, grad, s), bias_grad(grad, s.cout));
     }
     // Images in a fixed number of chunks, each summed on its own, then the

@@ -17,7 +17,7 @@
 
 mod grad;
 
-pub(super) use grad::grad_weight3x3;
+pub(super) use grad::{applies as grad_applies, grad_weight3x3};
 
 use super::{block, for_each_chunk, for_each_chunk_with, launch, rows_madd, zeroed, ConvShape, Epilogue, Kernel};
 

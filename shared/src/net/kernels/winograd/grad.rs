@@ -13,6 +13,23 @@ pub(in super::super) fn grad_weight3x3(x: &[f32], grad: &[f32], s: ConvShape) ->
     grad_weight_in_groups(x, grad, s, GROUP_BYTES)
 }
 
+/// Input and output channels from which the weight gradient goes through
+/// Winograd, and the largest transformed gradient it makes. Each product
+/// task walks its tiles with a stride of 36 × the channel count, which
+/// narrow layers pay for in cache misses: at 16 and 32 channels it ran
+/// 1.4–10× slower than the direct kernel. At 64 channels it ran as fast or
+/// up to 3× faster, at 128 and 256 channels 1.2–2× faster, and at 512
+/// channels (38 MB of transformed gradient) 1.2–1.4× slower (scratch
+/// harness, interleaved runs, min of 5).
+const MIN_CHANNELS: usize = 64;
+const MAX_BYTES: usize = 10 << 20;
+
+/// Whether [`grad_weight3x3`] computes the weight gradient of `s`.
+pub(in super::super) fn applies(s: &ConvShape) -> bool {
+    let bytes = E * s.cin * s.cout * std::mem::size_of::<f32>();
+    super::applies(s) && s.cin >= MIN_CHANNELS && s.cout >= MIN_CHANNELS && bytes <= MAX_BYTES
+}
+
 fn grad_weight_in_groups(x: &[f32], grad: &[f32], s: ConvShape, group_bytes: usize) -> Vec<f32> {
     assert!(s.k == 3 && s.stride == 1, "not a 3×3 stride-1 convolution: {s:?}");
     let cb = block(&s);
