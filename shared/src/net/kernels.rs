@@ -13,7 +13,7 @@
 //! and with rayon (feature `parallel`) rows and images run on every core.
 //! Every sum has a fixed order, so results do not depend on the thread count.
 //! The 3×3 stride-1 layers with enough channels and pixels go through
-//! Winograd's F(4×4, 3×3) instead ([`winograd`]), which reuses the same
+//! Winograd's F(4×4, 3×3) instead (`kernels/winograd.rs`), which reuses the same
 //! multiply–add core.
 
 mod winograd;
