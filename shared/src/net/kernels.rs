@@ -144,7 +144,7 @@ fn conv2d_packed(x: &[f32], weight: &[f32], bias: &[f32], s: ConvShape, epilogue
     if let Some(r) = epilogue.residual {
         assert_eq!(r.len(), s.output_len(), "residual of {s:?}");
     }
-    if winograd::applies(&s) && s.output_len() > 0 {
+    if winograd::applies(&s) {
         return winograd::conv3x3(x, weight, bias, s, epilogue);
     }
     let (oh, ow) = s.out_hw();
@@ -213,14 +213,12 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
     assert!(s.supported(), "unsupported convolution {s:?}");
     assert_eq!(x.len(), s.input_len(), "input of {s:?}");
     assert_eq!(grad.len(), s.output_len(), "output gradient of {s:?}");
+    if winograd::grad_applies(&s) {
+        return (winograd::grad_weight3x3(x, grad, s), bias_grad(grad, s));
+    }
     let (oh, ow) = s.out_hw();
     let wlen = s.k * s.k * s.cin * s.cout;
-    if winograd::grad_applies(&s) {
-        return (winograd::grad_weight3x3(x, grad, s), bias_grad(grad, s.cout));
-    }
-    // Images in a fixed number of chunks, each summed on its own, then the
-    // chunks in order: the same sums whatever the thread count.
-    let per_chunk = s.batch.div_ceil(WEIGHT_CHUNKS).max(1);
+    let per_chunk = images_per_chunk(&s);
     let zeros = vec![0.0; s.cin];
     let image = |b: usize| &x[b * s.h * s.w * s.cin..][..s.h * s.w * s.cin];
     let grad_of = |b: usize| &grad[b * oh * ow * s.cout..][..oh * ow * s.cout];
@@ -228,9 +226,8 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
         let images = c * per_chunk..((c + 1) * per_chunk).min(s.batch);
         // Within a chunk, the blocks of output channels run in parallel too
         // (a batch of one still uses every core): each owns its packed rows.
-        let mut gw = zeroed(wlen + s.cout);
-        let (gw_w, gw_b) = gw.split_at_mut(wlen);
-        for_each_chunk(gw_w, s.k * s.k * s.cin * block(&s), |j, acc| {
+        let mut gw = zeroed(wlen);
+        for_each_chunk(&mut gw, s.k * s.k * s.cin * block(&s), |j, acc| {
             for b in images.clone() {
                 launch(
                     WeightGradBlock { image: image(b), zeros: &zeros, grad: grad_of(b), s: &s, j, acc: &mut *acc },
@@ -238,36 +235,47 @@ pub fn conv2d_grad_weight(x: &[f32], grad: &[f32], s: ConvShape) -> (Vec<f32>, V
                 );
             }
         });
-        for b in images {
-            for g_px in grad_of(b).chunks_exact(s.cout) {
-                for (a, g) in gw_b.iter_mut().zip(g_px) {
-                    *a += g;
-                }
-            }
-        }
         gw
     };
-    let chunks = s.batch.div_ceil(per_chunk);
-    let mut partial = map_indices(chunks, chunk).into_iter();
-    let mut total = partial.next().unwrap_or_else(|| vec![0.0; wlen + s.cout]);
-    for p in partial {
+    let total = sum_in_order(map_indices(s.batch.div_ceil(per_chunk), chunk), wlen);
+    (unpack_blocks(&total, &s), bias_grad(grad, s))
+}
+
+/// Images are summed in groups of this many ([`WEIGHT_CHUNKS`] groups),
+/// each group on its own, then the groups in order: the same sums whatever
+/// the thread count.
+fn images_per_chunk(s: &ConvShape) -> usize {
+    s.batch.div_ceil(WEIGHT_CHUNKS).max(1)
+}
+
+/// The gradient of [`conv2d`]'s bias, `Σ grad` over every output pixel, in
+/// the weight gradient's groups of images ([`images_per_chunk`]).
+fn bias_grad(grad: &[f32], s: ConvShape) -> Vec<f32> {
+    let (oh, ow) = s.out_hw();
+    let (per_chunk, image_len) = (images_per_chunk(&s), oh * ow * s.cout);
+    let chunk = |c: usize| {
+        let images = c * per_chunk..((c + 1) * per_chunk).min(s.batch);
+        let mut sum = vec![0.0; s.cout];
+        for g_px in grad[images.start * image_len..images.end * image_len].chunks_exact(s.cout) {
+            for (a, g) in sum.iter_mut().zip(g_px) {
+                *a += g;
+            }
+        }
+        sum
+    };
+    sum_in_order(map_indices(s.batch.div_ceil(per_chunk), chunk), s.cout)
+}
+
+/// The element-wise sum of `parts` (each `len` long), in their order.
+fn sum_in_order(parts: Vec<Vec<f32>>, len: usize) -> Vec<f32> {
+    let mut parts = parts.into_iter();
+    let mut total = parts.next().unwrap_or_else(|| vec![0.0; len]);
+    for p in parts {
         for (t, v) in total.iter_mut().zip(&p) {
             *t += v;
         }
     }
-    let bias = total.split_off(wlen);
-    (unpack_blocks(&total, &s), bias)
-}
-
-/// `Σ grad` over every pixel of the batch, in order.
-fn bias_grad(grad: &[f32], cout: usize) -> Vec<f32> {
-    let mut sum = vec![0.0; cout];
-    for g_px in grad.chunks_exact(cout) {
-        for (a, g) in sum.iter_mut().zip(g_px) {
-            *a += g;
-        }
-    }
-    sum
+    total
 }
 
 /// The weights `w(co, ci, tap)` of convolution `s` as `[cout / CB, k, k,

@@ -87,8 +87,9 @@ fn dims4(t: &FlexTensor) -> [usize; 4] {
     [dims[0], dims[1], dims[2], dims[3]]
 }
 
-/// The tensor's values in row-major order.
-fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
+/// A Flex tensor's `f32` values in row-major order, borrowed where they
+/// already lie so (also used by the trainer's fused Adam).
+pub fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
     // `as_slice` is `None` for a strided view (e.g. a permuted input).
     match t.as_slice::<f32>() {
         Some(s) => std::borrow::Cow::Borrowed(s),

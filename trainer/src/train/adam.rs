@@ -1,6 +1,6 @@
 //! Adam, as burn's `Adam` computes it and with burn's state (so checkpoints
 //! are the same files), but on the CPU in one pass per parameter spread over
-//! every core. Burn's Flex backend runs each of Adam's ten element-wise
+//! every core. Burn's Flex backend runs each of Adam's dozen element-wise
 //! operations as its own single-threaded pass over the parameter: for the
 //! paper preset's 2 × 9.8 M parameters that was 0.11–0.14 s of each train
 //! step. Other devices (a GPU) keep burn's `Adam` itself.
@@ -10,6 +10,7 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{backend_extension, Backend, Dispatch, DispatchDevice, Flex};
 use burn::optim::{Adam, AdamConfig, AdamState, AdaptiveMomentumState, LearningRate, ModuleOptimizer, Optimizer};
 use burn::prelude::*;
+use dqrm_shared::net::nhwc::values;
 use rayon::prelude::*;
 
 /// Burn's `AdamConfig` defaults, named once here.
@@ -64,22 +65,16 @@ impl Optimizer for FusedAdam {
         if !matches!(tensor.device().inner().as_dispatch(), DispatchDevice::Flex(_)) {
             return self.burn.step(lr, tensor, grad, state);
         }
-        let moments = state.map(|s| (s.momentum.time, s.momentum.moment_1, s.momentum.moment_2));
-        let time = moments.as_ref().map_or(1, |m| m.0 + 1);
-        let k = Step::at(time, lr);
-        let (param, grad) = (tensor.into_dispatch(), grad.into_dispatch());
-        let (p, m1, m2) = match moments {
-            None => <Dispatch as AdamBackend>::adam_first(param, grad, k.lr, k.combined, k.epsilon),
-            Some((_, m1, m2)) => <Dispatch as AdamBackend>::adam_next(
-                param,
-                grad,
-                m1.into_dispatch(),
-                m2.into_dispatch(),
-                k.lr,
-                k.combined,
-                k.epsilon,
-            ),
+        // Adam's moments start at zero; burn's first step skips the zero
+        // terms, which gives the same parameters (the moments can differ
+        // only in the sign of a zero).
+        let (time, m1, m2) = match state {
+            Some(s) => (s.momentum.time + 1, s.momentum.moment_1, s.momentum.moment_2),
+            None => (1, tensor.zeros_like(), tensor.zeros_like()),
         };
+        let k = Step::at(time, lr);
+        let [param, grad, m1, m2] = [tensor, grad, m1, m2].map(Tensor::into_dispatch);
+        let (p, m1, m2) = <Dispatch as AdamBackend>::adam_step(param, grad, m1, m2, k.lr, k.combined, k.epsilon);
         let [p, m1, m2] = [p, m1, m2].map(Tensor::<D>::from_dispatch);
         (p, Some(AdamState::new(AdaptiveMomentumState::new(time, m1, m2))))
     }
@@ -93,18 +88,9 @@ impl Optimizer for FusedAdam {
 /// The fused step as a burn backend extension over Flex.
 #[backend_extension(Flex)]
 trait AdamBackend: Backend {
-    /// The first step (no moments yet): `(param, moment_1, moment_2)`.
-    fn adam_first(
-        param: FloatTensor<Self>,
-        grad: FloatTensor<Self>,
-        lr: f32,
-        combined: f32,
-        epsilon: f32,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>);
-
-    /// A later step.
+    /// One step: the new `(param, moment_1, moment_2)`.
     #[allow(clippy::too_many_arguments)]
-    fn adam_next(
+    fn adam_step(
         param: FloatTensor<Self>,
         grad: FloatTensor<Self>,
         moment_1: FloatTensor<Self>,
@@ -116,20 +102,7 @@ trait AdamBackend: Backend {
 }
 
 impl AdamBackend for Flex {
-    fn adam_first(
-        p: FlexTensor,
-        g: FlexTensor,
-        lr: f32,
-        combined: f32,
-        epsilon: f32,
-    ) -> (FlexTensor, FlexTensor, FlexTensor) {
-        let (pv, gv) = (values(&p), values(&g));
-        let step = Step { lr, combined, epsilon };
-        let moments = |i: usize| (gv[i] * (1.0 - BETA_1), (gv[i] * gv[i]) * (1.0 - BETA_2));
-        tensors(&p, adam_values(&pv, moments, step))
-    }
-
-    fn adam_next(
+    fn adam_step(
         p: FlexTensor,
         g: FlexTensor,
         m1: FlexTensor,
@@ -139,8 +112,8 @@ impl AdamBackend for Flex {
         epsilon: f32,
     ) -> (FlexTensor, FlexTensor, FlexTensor) {
         // In place: the parameter and its moments are this step's alone (a
-        // shared buffer is copied first), and fresh buffers would cost a page
-        // fault per 4 KiB.
+        // shared buffer is copied first). Writing fresh output vectors
+        // instead made the step 0.10 s rather than 0.03–0.04 s.
         let [mut p, mut m1, mut m2] = [p, m1, m2].map(contiguous);
         let g = values(&g);
         let k = Step { lr, combined, epsilon };
@@ -179,33 +152,6 @@ fn contiguous(t: FlexTensor) -> FlexTensor {
     }
 }
 
-/// The first step: the moments `(m₁, m₂)` from `moments(i)`, then the
-/// parameters by [`Step::apply`]. Returns the new parameters and moments.
-fn adam_values(
-    p: &[f32],
-    moments: impl Fn(usize) -> (f32, f32) + Sync + Send,
-    k: Step,
-) -> (Vec<f32>, (Vec<f32>, Vec<f32>)) {
-    let (mut m1, mut m2) = (Vec::new(), Vec::new());
-    (0..p.len()).into_par_iter().with_min_len(CHUNK).map(moments).unzip_into_vecs(&mut m1, &mut m2);
-    let mut out = Vec::new();
-    (0..p.len()).into_par_iter().with_min_len(CHUNK).map(|i| k.apply(p[i], m1[i], m2[i])).collect_into_vec(&mut out);
-    (out, (m1, m2))
-}
-
-fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
-    match t.as_slice::<f32>() {
-        Some(s) => std::borrow::Cow::Borrowed(s),
-        None => std::borrow::Cow::Owned(t.to_contiguous().as_slice::<f32>().expect("contiguous f32").to_vec()),
-    }
-}
-
-fn tensors(like: &FlexTensor, (p, (m1, m2)): (Vec<f32>, (Vec<f32>, Vec<f32>))) -> (FlexTensor, FlexTensor, FlexTensor) {
-    let shape = like.layout().shape().to_vec();
-    let t = |v: Vec<f32>| FlexTensor::from_data(TensorData::new(v, shape.clone()));
-    (t(p), t(m1), t(m2))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -220,8 +166,9 @@ mod tests {
         GradientsParams::from_grads(loss.backward(), conv)
     }
 
-    fn weights(conv: &Conv2d) -> Vec<f32> {
-        conv.weight.val().into_data().try_to_vec::<f32>().expect("f32")
+    /// The weights' bit patterns (so that `-0.0` and `0.0` differ).
+    fn weights(conv: &Conv2d) -> Vec<u32> {
+        conv.weight.val().into_data().try_to_vec::<f32>().expect("f32").iter().map(|v| v.to_bits()).collect()
     }
 
     /// Three steps of the fused optimizer and of burn's own, from the same

@@ -125,11 +125,7 @@ fn wide(x: &[f32], packed: &[f32], bias: &[f32], s: ConvShape, epilogue: Epilogu
         let rows = first..(first + group).min(rows);
         let n = rows.len() * tw;
         let v = &mut v[..n * E * s.cin];
-        for_each_chunk(v, tw * E * s.cin, |r, v| {
-            for (tx, v) in v.chunks_exact_mut(E * s.cin).enumerate() {
-                vectorized(InputTile { x, s: &s, row: rows.start + r, tx, v });
-            }
-        });
+        transform_rows(x, &s, rows.start, v);
         let v = &*v;
         let m = &mut m[..E * n * s.cout];
         // Each task's block of transformed weights, in a buffer made once
@@ -286,6 +282,17 @@ impl Kernel for WeightTransform<'_> {
             }
         }
     }
+}
+
+/// `V = Bᵀ d B` of every tile of the tile rows from `first` on that `v`
+/// (`[tiles, 36, cin]`) holds, a tile row per task.
+fn transform_rows(x: &[f32], s: &ConvShape, first: usize, v: &mut [f32]) {
+    let tw = s.w.div_ceil(M);
+    for_each_chunk(v, tw * E * s.cin, |r, v| {
+        for (tx, v) in v.chunks_exact_mut(E * s.cin).enumerate() {
+            vectorized(InputTile { x, s, row: first + r, tx, v });
+        }
+    });
 }
 
 /// `V = Bᵀ d B` of tile `tx` of tile row `row` (counted over the batch):

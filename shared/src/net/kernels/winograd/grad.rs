@@ -4,7 +4,7 @@
 //! products of `cin × tiles` by `tiles × cout`) and `dg = Gᵀ dU G`.
 
 use super::super::{block, for_each_chunk, launch, unpack_blocks, zeroed, ConvShape, Kernel};
-use super::{vectorized, InputTile, Pass, E, GROUP_BYTES, L, M, T};
+use super::{transform_rows, vectorized, Pass, E, GROUP_BYTES, L, M, T};
 
 /// The gradient of the convolution `s` (see [`super::applies`]) with
 /// respect to its weights (`[cout, cin, 3, 3]`), given its input `x` and its
@@ -17,10 +17,11 @@ pub(in super::super) fn grad_weight3x3(x: &[f32], grad: &[f32], s: ConvShape) ->
 /// Winograd, and the largest transformed gradient it makes. Each product
 /// task walks its tiles with a stride of 36 × the channel count, which
 /// narrow layers pay for in cache misses: at 16 and 32 channels it ran
-/// 1.4–10× slower than the direct kernel. At 64 channels it ran as fast or
-/// up to 3× faster, at 128 and 256 channels 1.2–2× faster, and at 512
-/// channels (38 MB of transformed gradient) 1.2–1.4× slower (scratch
-/// harness, interleaved runs, min of 5).
+/// 1.4–10× slower than the direct kernel. At 64 channels it ranged from
+/// 1.2× slower (full resolution, batch 1) to 2–3.5× faster (8×4, batch 64),
+/// at 128 and 256 channels it ran 1.3–1.9× faster, and at 512 channels
+/// (38 MB of transformed gradient) 1.2–1.4× slower (scratch harness,
+/// interleaved runs, min of 5).
 const MIN_CHANNELS: usize = 64;
 const MAX_BYTES: usize = 10 << 20;
 
@@ -48,11 +49,7 @@ fn grad_weight_in_groups(x: &[f32], grad: &[f32], s: ConvShape, group_bytes: usi
         let n = rows.len() * tw;
         let v = &mut v[..n * E * s.cin];
         let dz = &mut dz[..n * E * s.cout];
-        for_each_chunk(v, tw * E * s.cin, |r, v| {
-            for (tx, v) in v.chunks_exact_mut(E * s.cin).enumerate() {
-                vectorized(InputTile { x, s: &s, row: rows.start + r, tx, v });
-            }
-        });
+        transform_rows(x, &s, rows.start, v);
         for_each_chunk(dz, tw * E * s.cout, |r, dz| {
             for (tx, dz) in dz.chunks_exact_mut(E * s.cout).enumerate() {
                 vectorized(GradTile { grad, s: &s, row: rows.start + r, tx, dz });
