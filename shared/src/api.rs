@@ -6,9 +6,11 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::action::Action;
 use crate::camera::Resolution;
-use crate::env::{Action, PAPER_HORIZON};
+use crate::env::PAPER_HORIZON;
 use crate::episode::Episode;
+use crate::metrics::MetricRecord;
 use crate::rm::RewardScheme;
 use crate::task::TaskKind;
 
@@ -96,11 +98,23 @@ pub struct RunSummary {
     pub latest_batch_steps: Option<u64>,
 }
 
-/// `GET /api/runs`, newest name last.
+/// `GET /api/runs`, by name.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunList {
     pub runs: Vec<RunSummary>,
+    /// Run folders the server found but cannot read (a config of a newer
+    /// trainer, a corrupt file), each with the reason.
+    #[serde(default)]
+    pub unreadable: Vec<UnreadableRun>,
+}
+
+/// A run folder that is listed but cannot be opened.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UnreadableRun {
+    pub name: String,
+    pub error: String,
 }
 
 /// `GET /api/runs/{run}`: the summary and the run's `config.json` as
@@ -122,12 +136,13 @@ pub struct MetricsQuery {
 }
 
 /// `GET /api/runs/{run}/metrics?since=N`: the records after the first `N`
-/// (one JSON object each, as in `metrics.jsonl`). The stream sends the same
-/// records one per Server-Sent Event, with the record's `next` as its id.
+/// lines of `metrics.jsonl` (the format of [`crate::metrics`]). The stream
+/// sends the same records one per Server-Sent Event, with the cursor after
+/// it as its id.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MetricsPage {
-    pub records: Vec<serde_json::Value>,
+    pub records: Vec<MetricRecord>,
     /// The cursor to ask from next time.
     pub next: u64,
     /// More records are already there (the page was full).

@@ -5,9 +5,8 @@
 //! checks again before storing it, under the name [`demo_id`] gives.
 
 use crate::api::DemoUpload;
-use crate::camera::{Resolution, ResolutionError};
 use crate::env::{Env, EnvConfig};
-use crate::episode::{format_hash, Episode, EpisodeStep, Source};
+use crate::episode::{check_bounds, format_hash, BoundsError, Episode, EpisodeStep, Source};
 use crate::hash::StateHasher;
 use crate::seeds::{is_test_seed, MAX_SEED, TEST_SEED_START};
 use crate::world::PhysicsConfig;
@@ -20,19 +19,13 @@ pub const MAX_DEMO_HORIZON: u32 = 64;
 #[derive(Debug, PartialEq, thiserror::Error)]
 pub enum DemoError {
     #[error("{0}")]
-    Resolution(#[from] ResolutionError),
+    Bounds(#[from] BoundsError),
     #[error("horizon {0} is out of range: use 1..={MAX_DEMO_HORIZON}")]
     Horizon(u32),
-    #[error("seed {0} is above 2^53 - 1")]
-    SeedTooLarge(u64),
     #[error("seed {0} is a test seed (from {TEST_SEED_START} on); demonstrations use training seeds so evaluation stays held out")]
     TestSeed(u64),
     #[error("a demonstration needs at least one action")]
     NoActions,
-    #[error("{actions} actions exceed the horizon of {horizon} steps")]
-    TooManyActions { actions: usize, horizon: u32 },
-    #[error("action {step}: pixel ({u}, {v}) is outside the {resolution} image")]
-    OutOfImage { step: usize, u: u32, v: u32, resolution: Resolution },
     #[error("the goal was reached after action {step}; remove the {extra} action(s) after it")]
     AfterGoal { step: usize, extra: usize },
     #[error("action {step}: {message}")]
@@ -68,30 +61,16 @@ pub fn record(upload: &DemoUpload, physics: PhysicsConfig) -> Result<Episode, De
 }
 
 fn check_values(upload: &DemoUpload) -> Result<(), DemoError> {
-    upload.resolution.validate()?;
     if !(1..=MAX_DEMO_HORIZON).contains(&upload.horizon) {
         return Err(DemoError::Horizon(upload.horizon));
     }
-    if upload.seed > MAX_SEED {
-        return Err(DemoError::SeedTooLarge(upload.seed));
-    }
-    if is_test_seed(upload.seed) {
+    if is_test_seed(upload.seed) && upload.seed <= MAX_SEED {
         return Err(DemoError::TestSeed(upload.seed));
     }
     if upload.actions.is_empty() {
         return Err(DemoError::NoActions);
     }
-    if upload.actions.len() > upload.horizon as usize {
-        return Err(DemoError::TooManyActions { actions: upload.actions.len(), horizon: upload.horizon });
-    }
-    let res = upload.resolution;
-    match upload.actions.iter().position(|a| !res.contains(a.u, a.v)) {
-        Some(step) => {
-            let a = upload.actions[step];
-            Err(DemoError::OutOfImage { step: step + 1, u: a.u, v: a.v, resolution: res })
-        }
-        None => Ok(()),
-    }
+    Ok(check_bounds(upload.seed, upload.resolution, upload.horizon, &upload.actions)?)
 }
 
 /// The id (and file stem) of a stored demonstration file:

@@ -5,6 +5,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+pub use crate::action::{Action, Primitive};
 use crate::arm::Trajectory;
 use crate::camera::Resolution;
 use crate::features::FeatureSet;
@@ -15,34 +16,6 @@ use crate::world::{static_boxes, BlockColour, Outcome, PhysicsConfig, SnapshotEr
 
 /// The paper's episode horizon.
 pub const PAPER_HORIZON: u32 = 8;
-
-/// Which primitive an action runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Primitive {
-    Pick,
-    Place,
-}
-
-/// A primitive at pixel `(u, v)` (column, row) of the top-down camera; the
-/// height comes from the depth image.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Action {
-    pub primitive: Primitive,
-    pub u: u32,
-    pub v: u32,
-}
-
-impl Action {
-    pub fn pick(u: u32, v: u32) -> Self {
-        Self { primitive: Primitive::Pick, u, v }
-    }
-
-    pub fn place(u: u32, v: u32) -> Self {
-        Self { primitive: Primitive::Place, u, v }
-    }
-}
 
 /// Settings of an environment.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -6,8 +6,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::camera::Resolution;
-use crate::env::{Action, Env, EnvConfig, Step};
+use crate::action::Action;
+use crate::camera::{Resolution, ResolutionError};
+use crate::env::{Env, EnvConfig, Step};
 use crate::features::FeatureSet;
 use crate::policy::Policy;
 use crate::seeds::MAX_SEED;
@@ -156,18 +157,41 @@ impl Episode {
         if self.propositions.iter().map(String::as_str).ne(spec.propositions.iter().copied()) {
             return Err(EpisodeError::Propositions { line, task: self.task });
         }
-        let invalid = |message: String| EpisodeError::Invalid { line, message };
-        self.resolution.validate().map_err(|e| invalid(e.to_string()))?;
-        if self.seed > MAX_SEED {
-            return Err(invalid(format!("seed {} is above 2^53 - 1", self.seed)));
-        }
-        if self.steps.len() > self.horizon as usize {
-            return Err(invalid(format!("{} steps exceed the horizon {}", self.steps.len(), self.horizon)));
-        }
-        if let Some(a) = self.actions().find(|a| !self.resolution.contains(a.u, a.v)) {
-            return Err(invalid(format!("action at ({}, {}) is outside {}", a.u, a.v, self.resolution)));
-        }
+        let actions: Vec<Action> = self.actions().collect();
+        check_bounds(self.seed, self.resolution, self.horizon, &actions)
+            .map_err(|e| EpisodeError::Invalid { line, message: e.to_string() })?;
         Ok(self)
+    }
+}
+
+/// A seed, resolution, horizon or action out of range: the checks that an
+/// episode file and a person's demonstration share, with one message each.
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum BoundsError {
+    #[error("{0}")]
+    Resolution(#[from] ResolutionError),
+    #[error("seed {0} is above 2^53 - 1")]
+    SeedTooLarge(u64),
+    #[error("{actions} actions exceed the horizon of {horizon} steps")]
+    TooManyActions { actions: usize, horizon: u32 },
+    #[error("action {step}: pixel ({u}, {v}) is outside the {resolution} image")]
+    OutOfImage { step: usize, u: u32, v: u32, resolution: Resolution },
+}
+
+/// Checks that `seed` is exact in JavaScript, `resolution` is valid, the
+/// actions fit the horizon and each is inside the image (`step` counts
+/// from 1).
+pub fn check_bounds(seed: u64, resolution: Resolution, horizon: u32, actions: &[Action]) -> Result<(), BoundsError> {
+    resolution.validate()?;
+    if seed > MAX_SEED {
+        return Err(BoundsError::SeedTooLarge(seed));
+    }
+    if actions.len() > horizon as usize {
+        return Err(BoundsError::TooManyActions { actions: actions.len(), horizon });
+    }
+    match actions.iter().position(|a| !resolution.contains(a.u, a.v)) {
+        Some(i) => Err(BoundsError::OutOfImage { step: i + 1, u: actions[i].u, v: actions[i].v, resolution }),
+        None => Ok(()),
     }
 }
 

@@ -2,6 +2,7 @@
 //! networks, and every type that crosses a process or the network. Pure: no
 //! files, clock, network or global RNG; builds for `wasm32-unknown-unknown`.
 
+pub mod action;
 pub mod api;
 pub mod arm;
 pub mod camera;
@@ -12,6 +13,7 @@ pub mod env;
 pub mod episode;
 pub mod features;
 pub mod hash;
+pub mod metrics;
 pub mod net;
 pub mod policy;
 pub mod render;

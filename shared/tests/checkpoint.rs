@@ -6,10 +6,12 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use dqrm_shared::camera::Resolution;
 use dqrm_shared::env::{Env, EnvConfig};
+use dqrm_shared::episode::{rollout, Source};
 use dqrm_shared::net::checkpoint::{self, CheckpointError, CheckpointMeta};
 use dqrm_shared::net::{FcnConfig, InputSpec, PickPlaceNet};
-use dqrm_shared::rm::RewardScheme;
-use dqrm_shared::task::TaskKind;
+use dqrm_shared::policy::PolicySpec;
+use dqrm_shared::rm::{RewardMachine, RewardScheme, PAPER_GAMMA};
+use dqrm_shared::task::{OracleOrder, TaskKind};
 
 /// Adds noise to every weight: a fresh network's output layer is zero, so
 /// its heatmaps would be equal whatever was loaded.
@@ -29,6 +31,17 @@ fn setup() -> (PickPlaceNet, InputSpec, FcnConfig, Device) {
     (PickPlaceNet::new(&config, &device).map(&mut Jitter), spec, config, device)
 }
 
+/// A stacking DQRM policy reading `spec`: the 3-state RM of one oracle
+/// demonstration.
+fn policy(spec: InputSpec, mask_invalid: bool) -> PolicySpec {
+    let config = EnvConfig::paper(TaskKind::Stack).with_resolution(spec.resolution);
+    let mut env = Env::new(config, 0);
+    let mut oracle = (TaskKind::Stack.spec().oracle)(OracleOrder::Fixed, 1);
+    let demo = rollout(&mut env, oracle.as_mut(), 1, Source::Oracle { order: OracleOrder::Fixed });
+    let rm = RewardMachine::from_demonstrations(TaskKind::Stack, PAPER_GAMMA, &[demo.abstract_demo()]);
+    PolicySpec::new(TaskKind::Stack, RewardScheme::Dqrm, spec, rm, mask_invalid).expect("a consistent policy")
+}
+
 fn input(spec: &InputSpec) -> Vec<f32> {
     let env = Env::new(EnvConfig::paper(TaskKind::Stack).with_resolution(spec.resolution), 3);
     let mut x = vec![];
@@ -40,7 +53,7 @@ fn input(spec: &InputSpec) -> Vec<f32> {
 fn saved_and_loaded_network_gives_bit_identical_heatmaps() {
     let (net, spec, config, device) = setup();
     let before = net.heatmaps(&spec, input(&spec), &device);
-    let (meta, bytes) = checkpoint::save(&net, TaskKind::Stack, RewardScheme::Dqrm, spec, config, 12, 3);
+    let (meta, bytes) = checkpoint::save(&net, &policy(spec, false), config, 12, 3, 96);
     let meta = CheckpointMeta::from_json(&meta.to_json()).expect("own description parses");
     let loaded = meta.load(&bytes, &device).expect("own weights load");
     let after = loaded.heatmaps(&spec, input(&spec), &device);
@@ -49,13 +62,13 @@ fn saved_and_loaded_network_gives_bit_identical_heatmaps() {
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(&before.pick), bits(&after.pick));
     assert_eq!(bits(&before.place), bits(&after.place));
-    assert_eq!((meta.batch_steps, meta.episodes), (12, 3));
+    assert_eq!((meta.batch_steps, meta.episodes, meta.env_steps), (12, 3, 96));
 }
 
 #[test]
 fn corrupt_or_mismatched_checkpoints_are_clear_errors() {
     let (net, spec, config, device) = setup();
-    let (meta, bytes) = checkpoint::save(&net, TaskKind::Stack, RewardScheme::Dqrm, spec, config.clone(), 1, 1);
+    let (meta, bytes) = checkpoint::save(&net, &policy(spec, false), config.clone(), 1, 1, 8);
     // Truncated weights.
     let err = meta.load(&bytes[..bytes.len() / 2], &device).expect_err("truncated");
     assert!(matches!(err, CheckpointError::Corrupt(_)), "{err}");
@@ -65,7 +78,7 @@ fn corrupt_or_mismatched_checkpoints_are_clear_errors() {
     assert!(matches!(meta.load(&flipped, &device), Err(CheckpointError::Corrupt(_))));
     // Weights of another architecture under a matching description.
     let other = PickPlaceNet::new(&FcnConfig::new(spec.channels()).with_base(8), &device);
-    let (other_meta, other_bytes) = checkpoint::save(&other, TaskKind::Stack, RewardScheme::Dqrm, spec, config, 1, 1);
+    let (other_meta, other_bytes) = checkpoint::save(&other, &policy(spec, false), config, 1, 1, 8);
     let lying =
         CheckpointMeta { weights_len: other_meta.weights_len, weights_hash: other_meta.weights_hash, ..meta.clone() };
     let err = lying.load(&other_bytes, &device).expect_err("shapes differ");
@@ -73,8 +86,26 @@ fn corrupt_or_mismatched_checkpoints_are_clear_errors() {
     // Descriptions.
     let json = meta.to_json();
     assert!(matches!(CheckpointMeta::from_json(&json[..json.len() / 2]), Err(CheckpointError::Parse(_))));
-    let newer = json.replace("\"version\": 1", "\"version\": 2");
-    assert!(matches!(CheckpointMeta::from_json(&newer), Err(CheckpointError::Version(2))));
+    let newer = json.replace("\"version\": 2", "\"version\": 3");
+    assert!(matches!(CheckpointMeta::from_json(&newer), Err(CheckpointError::Version(3))));
     let channels = json.replace("\"rm_states\": 3", "\"rm_states\": 5");
     assert!(matches!(CheckpointMeta::from_json(&channels), Err(CheckpointError::Channels { expected: 8, found: 6 })));
+}
+
+#[test]
+fn the_description_holds_the_whole_policy_and_version_1_needs_its_rm() {
+    let (net, spec, config, _) = setup();
+    let policy = policy(spec, true);
+    let (meta, _) = checkpoint::save(&net, &policy, config, 5, 2, 16);
+    let read = CheckpointMeta::from_json(&meta.to_json()).expect("parses");
+    assert_eq!(read.policy(None).expect("complete"), policy);
+    // A version 1 description (as the shipped default runs have): no RM, no
+    // masking; the reader passes the ones its folder had.
+    let v1 = include_str!("../../static/runs/stack__dqrm__0__default/checkpoints/step-100/checkpoint.json");
+    let v1 = CheckpointMeta::from_json(v1).expect("version 1 still parses");
+    assert!(!v1.is_complete());
+    assert!(matches!(v1.policy(None), Err(CheckpointError::NoRm)));
+    let rm = RewardMachine::from_json(include_str!("../../static/runs/stack__dqrm__0__default/rm.json")).expect("rm");
+    let older = v1.policy(Some((rm.clone(), false))).expect("with its run's RM");
+    assert_eq!((older.rm, older.mask_invalid, older.scheme), (rm, false, RewardScheme::Dqrm));
 }

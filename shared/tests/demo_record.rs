@@ -6,7 +6,7 @@ use dqrm_shared::api::DemoUpload;
 use dqrm_shared::camera::Resolution;
 use dqrm_shared::demo::{demo_id, record, DemoError};
 use dqrm_shared::env::{Action, Env, EnvConfig, Primitive};
-use dqrm_shared::episode::{replay, rollout, to_jsonl, Episode, Source};
+use dqrm_shared::episode::{replay, rollout, to_jsonl, BoundsError, Episode, Source};
 use dqrm_shared::task::{OracleOrder, TaskKind};
 use dqrm_shared::world::PhysicsConfig;
 
@@ -59,16 +59,19 @@ fn invalid_demonstrations_are_refused_with_the_reason() {
     let mut outside = valid.clone();
     outside.actions[1] = Action { primitive: Primitive::Place, u: 64, v: 3 };
     let err = refuse(outside);
-    assert!(matches!(err, DemoError::OutOfImage { step: 2, u: 64, v: 3, .. }));
+    assert!(matches!(err, DemoError::Bounds(BoundsError::OutOfImage { step: 2, u: 64, v: 3, .. })));
     assert!(err.to_string().contains("outside the 64x32 image"), "{err}");
 
     assert_eq!(refuse(DemoUpload { seed: 1_000_000_007, ..valid.clone() }), DemoError::TestSeed(1_000_000_007));
-    assert_eq!(refuse(DemoUpload { seed: 1 << 60, ..valid.clone() }), DemoError::SeedTooLarge(1 << 60));
+    assert_eq!(
+        refuse(DemoUpload { seed: 1 << 60, ..valid.clone() }),
+        DemoError::Bounds(BoundsError::SeedTooLarge(1 << 60))
+    );
     assert_eq!(refuse(DemoUpload { actions: vec![], ..valid.clone() }), DemoError::NoActions);
     assert_eq!(refuse(DemoUpload { horizon: 0, ..valid.clone() }), DemoError::Horizon(0));
     assert_eq!(
         refuse(DemoUpload { horizon: 1, ..valid.clone() }),
-        DemoError::TooManyActions { actions: 2, horizon: 1 }
+        DemoError::Bounds(BoundsError::TooManyActions { actions: 2, horizon: 1 })
     );
     let skewed = DemoUpload { resolution: Resolution { width: 100, height: 80 }, ..valid };
     assert!(refuse(skewed).to_string().contains("not 2:1"));

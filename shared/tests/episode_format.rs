@@ -84,5 +84,5 @@ fn out_of_image_action_in_a_file_is_rejected() {
     let e = demo(TaskKind::Stack, 3);
     let text = e.to_json_line().replacen(&format!("\"u\":{}", e.steps[0].action.u), "\"u\":320", 1);
     let err = parse_episode(&text).expect_err("u = 320 is outside 320x160");
-    assert!(err.to_string().contains("outside 320x160"), "{err}");
+    assert!(err.to_string().contains("outside the 320x160 image"), "{err}");
 }

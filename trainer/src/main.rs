@@ -2,10 +2,16 @@
 //! dispatches; each command lives in `cmd/`.
 
 mod cmd;
+mod config;
+mod demos;
 mod files;
 mod image;
+mod plots;
 mod progress;
+mod rundir;
 mod serve;
+mod summary;
+mod sweep;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -38,6 +44,8 @@ enum Command {
     Rm(cmd::rm::Args),
     /// Benchmark the world (physics, rendering, episodes).
     Bench(cmd::bench::Args),
+    /// Sweeps: many runs planned as one folder, run locally or on Slurm.
+    Sweep(cmd::sweep::Args),
     /// Serve the lab: runs, checkpoints, episodes and demonstrations over
     /// HTTP, and the built web app.
     Serve(cmd::serve::Args),
@@ -63,5 +71,6 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Rm(args) => cmd::rm::run(args),
         Command::Bench(args) => cmd::bench::run(args),
         Command::Serve(args) => cmd::serve::run(args),
+        Command::Sweep(args) => cmd::sweep::run(args),
     }
 }

@@ -163,3 +163,109 @@ fn train_writes_a_complete_run_that_eval_loads_and_resume_continues() {
     assert!(!out.status.success());
     assert!(stderr(&out).contains("weights are corrupt"), "{}", stderr(&out));
 }
+
+/// The metrics of a run without what depends on the clock.
+fn deterministic_metrics(run: &Path) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
+    text.lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).expect("a record");
+            let fields = v.as_object_mut().expect("an object");
+            fields.remove("wall_s");
+            fields.remove("perf/env_steps_per_s");
+            v
+        })
+        .collect()
+}
+
+/// A run stopped after any checkpoint and resumed ends bit for bit as the
+/// uninterrupted run: the exploration RNG, the replay buffer (refilled by
+/// replaying the logged episodes; small here, so it wraps), the target
+/// network and Adam all continue where they stood.
+#[test]
+fn a_resumed_run_ends_exactly_as_the_uninterrupted_one() {
+    let dir = tmp_dir("exact-resume");
+    let runs = dir.join("runs");
+    #[rustfmt::skip]
+    let args = [
+        "train", "--task", "kitting", "--variant", "dqrm", "--demos", "2", "--base", "4", "--batch-size", "8",
+        "--batch-steps", "12", "--eval-every", "3", "--eval-episodes", "1", "--checkpoint-every", "1",
+        "--explore-buffer", "20", "--target-update-every", "5", "--counterfactual",
+        "--runs-dir", runs.to_str().expect("utf-8"),
+    ];
+    let out = trainer(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let whole = std::fs::read_dir(&runs).expect("runs").next().expect("one run").expect("entry").path();
+    let mut steps: Vec<u64> = std::fs::read_dir(whole.join("checkpoints"))
+        .expect("checkpoints")
+        .filter_map(|e| e.ok()?.file_name().to_str()?.strip_prefix("step-")?.parse().ok())
+        .collect();
+    steps.sort();
+    assert!(steps.len() >= 4, "{steps:?}");
+    for &stop in &steps[1..steps.len() - 1] {
+        // The run as a kill after checkpoint `stop` would leave it.
+        let cut = dir.join(format!("cut-{stop}"));
+        let _ = std::fs::remove_dir_all(&cut);
+        assert!(Command::new("cp").arg("-r").arg(&whole).arg(&cut).status().expect("cp").success());
+        for &later in steps.iter().filter(|&&s| s > stop) {
+            std::fs::remove_dir_all(cut.join(format!("checkpoints/step-{later}"))).expect("remove");
+        }
+        std::fs::write(cut.join("latest"), format!("step-{stop}")).expect("latest");
+        let out = trainer(&["train", "--resume", cut.to_str().expect("utf-8")]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        assert!(stderr(&out).contains(&format!("resuming at batch step {stop}")), "{}", stderr(&out));
+        assert_eq!(deterministic_metrics(&cut), deterministic_metrics(&whole), "metrics after a stop at {stop}");
+        let weights = |run: &Path| std::fs::read(run.join("checkpoints/step-12/model.bpk")).expect("final weights");
+        assert!(weights(&cut) == weights(&whole), "final weights after a stop at {stop}");
+    }
+}
+
+/// A sweep of two tiny cells, planned, run two at a time, run again (it
+/// redoes nothing), a finished cell asked again, its status and comparison.
+#[test]
+fn a_sweep_plans_runs_once_and_compares_over_seeds() {
+    let dir = tmp_dir("sweep");
+    let spec = dir.join("spec.toml");
+    std::fs::write(
+        &spec,
+        "[fixed]\ntask = \"stack\"\ndemos = 2\nbase = 4\nbatch_size = 8\nbatch_steps = 4\neval_every = 2\n\
+         eval_episodes = 2\ncheckpoint_every = 1\n[axes]\nvariant = [\"dqrm\"]\nseed = [0, 1]\n",
+    )
+    .expect("spec");
+    let sweep = dir.join("sweeps/tiny");
+    let s = |p: &Path| p.to_str().expect("utf-8").to_string();
+    let out = trainer(&["sweep", "plan", &s(&spec), "--out", &s(&sweep)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), format!("2 cells in {}", s(&sweep.join("sweep.json"))));
+    let names: Vec<String> =
+        std::fs::read_dir(&sweep).expect("sweep").map(|e| e.expect("e").file_name().to_string_lossy().into()).collect();
+    assert_eq!(names, ["sweep.json"], "plan writes sweep.json and nothing else");
+    let status = |sweep: &Path| String::from_utf8_lossy(&trainer(&["sweep", "status", &s(sweep)]).stdout).into_owned();
+    assert!(status(&sweep).contains("0 done, 0 running, 2 pending, 0 failed"), "{}", status(&sweep));
+
+    let out = trainer(&["sweep", "run", &s(&sweep), "--jobs", "2"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(status(&sweep).contains("2 done, 0 running, 0 pending, 0 failed"), "{}", status(&sweep));
+    let cell = sweep.join("c000__stack__dqrm__s0");
+    let metrics = std::fs::read(cell.join("metrics.jsonl")).expect("the cell's metrics");
+    let out = trainer(&["sweep", "cell", &s(&sweep), "--index", "0"]);
+    assert!(stderr(&out).contains("cell 0 is done already"), "{}", stderr(&out));
+    assert_eq!(std::fs::read(cell.join("metrics.jsonl")).expect("metrics"), metrics, "a done cell is left alone");
+    let out = trainer(&["sweep", "run", &s(&sweep), "--jobs", "2"]);
+    assert!(stderr(&out).contains("0 of 2 cells to run"), "{}", stderr(&out));
+    let out = trainer(&["sweep", "cell", &s(&sweep), "--index", "2"]);
+    assert!(!out.status.success() && stderr(&out).contains("no cell 2"), "{}", stderr(&out));
+
+    let out = trainer(&["compare", &s(&sweep)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("| stack DQRM | 2 |"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sweep.join("summary.json")).expect("summary")).expect("JSON");
+    assert_eq!(summary["groups"][0]["seeds"], serde_json::json!([0, 1]));
+    assert_eq!(summary["groups"][0]["curve"].as_array().map(Vec::len), Some(2), "evaluations at 2 and 4 batch steps");
+    assert!(std::fs::read_to_string(sweep.join("success_vs_batch_steps.svg")).expect("figure").contains("<svg"));
+}

@@ -18,6 +18,7 @@ use dqrm_shared::api::*;
 use dqrm_shared::camera::Resolution;
 use dqrm_shared::env::{Action, Env, EnvConfig};
 use dqrm_shared::episode::{parse_jsonl, rollout, Episode, Source};
+use dqrm_shared::metrics::MetricRecord;
 use dqrm_shared::net::checkpoint::{weights_hash, CheckpointMeta};
 use dqrm_shared::rm::RewardMachine;
 use dqrm_shared::task::{OracleOrder, TaskKind};
@@ -395,12 +396,70 @@ fn health_runs_config_rm_and_plots() {
     get(&server.url("/api/runs/no-such-run")).assert_error(404, ErrorCode::NotFound, "no run named");
 }
 
+/// Copies the folder `from` to `to`, files and sub-folders.
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).expect("folder");
+    for entry in std::fs::read_dir(from).expect("readable").flatten() {
+        let target = to.join(entry.file_name());
+        match entry.file_type().expect("a type").is_dir() {
+            true => copy_tree(&entry.path(), &target),
+            false => drop(std::fs::copy(entry.path(), target).expect("copied")),
+        }
+    }
+}
+
+#[test]
+fn runs_written_by_older_trainers_list_and_load_and_unreadable_ones_say_why() {
+    let dir = tmp_dir("older-runs");
+    let (repo, runs) = (Path::new(env!("CARGO_MANIFEST_DIR")).join(".."), dir.join("runs"));
+    // A run of the trainer before `skips` existed, and a shipped default
+    // run (version 1 config, metrics and checkpoint).
+    copy_tree(&repo.join("trainer/tests/fixtures/runs-v1"), &runs);
+    copy_tree(&repo.join("static/runs/stack__dqrm__0__default"), &runs.join("stack__dqrm__0__default"));
+    // A run of a newer trainer, and one whose config is cut short.
+    let newer = runs.join("stack__dqrm__1__newer");
+    std::fs::create_dir_all(&newer).expect("folder");
+    std::fs::write(newer.join("config.json"), r#"{"format":"dqrm-run-config","version":99,"task":"stack"}"#)
+        .expect("w");
+    let cut = runs.join("stack__dqrm__2__cut");
+    std::fs::create_dir_all(&cut).expect("folder");
+    std::fs::write(cut.join("config.json"), r#"{"task":"stack","se"#).expect("w");
+    let server = serve(&dir, None);
+
+    let list: RunList = get(&server.url("/api/runs")).ok();
+    let names: Vec<&str> = list.runs.iter().map(|r| r.name.as_str()).collect();
+    assert_eq!(names, ["stack__dqn-rs__3__20261101-120000", "stack__dqrm__0__default"]);
+    assert_eq!(list.runs[0].variant, dqrm_shared::rm::RewardScheme::DqnRs);
+    assert_eq!(list.runs[1].latest_batch_steps, Some(100));
+    let unreadable: Vec<(&str, &str)> = list.unreadable.iter().map(|u| (u.name.as_str(), u.error.as_str())).collect();
+    assert_eq!(unreadable.len(), 2, "{unreadable:?}");
+    assert!(unreadable[0].0 == "stack__dqrm__1__newer" && unreadable[0].1.contains("newer than this trainer"));
+    assert!(unreadable[1].0 == "stack__dqrm__2__cut" && unreadable[1].1.contains("not JSON"));
+    assert!(list.unreadable.iter().all(|u| !u.error.contains(s(&dir))), "errors name no absolute path");
+
+    let older = server.url("/api/runs/stack__dqn-rs__3__20261101-120000");
+    let detail: RunDetail = get(&older).ok();
+    assert_eq!((detail.config["seed"].as_u64(), detail.config["skips"].is_null()), (Some(3), true));
+    let page: MetricsPage = get(&format!("{older}/metrics")).ok();
+    let evals: Vec<(u64, f64)> = dqrm_shared::metrics::success_curve(&page.records);
+    assert_eq!(evals.first().map(|e| e.0), Some(10), "{evals:?}");
+    let newer = server.url("/api/runs/stack__dqrm__1__newer");
+    get(&newer).assert_error(500, ErrorCode::Corrupt, "newer than this trainer");
+
+    // The shipped version 1 checkpoint still loads as a policy and acts.
+    let run = runs.join("stack__dqrm__0__default");
+    let out = trainer().args(["eval", "--checkpoint", s(&run), "--episodes", "3"]).output().expect("eval runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(json["episodes"], 3);
+}
+
 #[test]
 fn metrics_page_by_cursor() {
     let t = trained();
     let server = serve(&t.dir, None);
     let text = std::fs::read_to_string(t.dir.join("runs").join(&t.run_name).join("metrics.jsonl")).expect("metrics");
-    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).expect("a record")).collect();
+    let lines: Vec<MetricRecord> = text.lines().map(|l| MetricRecord::from_json_line(l).expect("a record")).collect();
     let url = server.url(&format!("/api/runs/{}/metrics", t.run_name));
     let all: MetricsPage = get(&url).ok();
     assert_eq!((all.records.len(), all.next, all.more), (lines.len(), lines.len() as u64, false));
@@ -409,7 +468,7 @@ fn metrics_page_by_cursor() {
     assert_eq!(tail.records, lines[2..]);
     let none: MetricsPage = get(&format!("{url}?since={}", all.next)).ok();
     assert_eq!((none.records.len(), none.next), (0, all.next));
-    assert_eq!(lines.iter().filter(|r| r.get("losses/td").is_some()).count(), BUDGET as usize);
+    assert_eq!(lines.iter().filter(|r| r.train().is_some()).count(), BUDGET as usize);
     get(&format!("{url}?since=abc")).assert_error(400, ErrorCode::BadRequest, "since");
     get(&format!("{url}?bogus=1")).assert_error(400, ErrorCode::BadRequest, "unknown field `bogus`");
 }
@@ -699,26 +758,34 @@ fn the_metrics_stream_sends_each_complete_new_line_once() {
     let dir = tmp_dir("stream");
     let run = dir.join("runs/stack__dqrm__0__20250101-000000");
     std::fs::create_dir_all(&run).expect("run dir");
-    std::fs::write(run.join("config.json"), "{}").expect("config");
+    std::fs::write(run.join("config.json"), r#"{"task":"stack"}"#).expect("config");
     let metrics = run.join("metrics.jsonl");
-    std::fs::write(&metrics, "{\"batch_step\":1}\n{\"batch_step\":2}\n").expect("metrics");
+    // Version 1 records of one batch update each, as the trainer wrote them.
+    let record = |n: u64| format!("{{\"batch_step\":{n},\"episode\":0,\"losses/td\":0.5}}\n");
+    std::fs::write(&metrics, format!("{}{}", record(1), record(2))).expect("metrics");
     let server = serve(&dir, None);
     let url = server.url("/api/runs/stack__dqrm__0__20250101-000000/metrics/stream");
+    let next = |events: &Receiver<(String, serde_json::Value)>| {
+        let (id, data) = next_event(events);
+        (id, data["batch_step"].as_u64().expect("a metric record"))
+    };
 
     let events = open_stream(&url, None, "1");
-    assert_eq!(next_event(&events), ("2".into(), serde_json::json!({"batch_step": 2})));
+    assert_eq!(next(&events), ("2".into(), 2));
     let append = |text: &str| {
         let mut f = std::fs::OpenOptions::new().append(true).open(&metrics).expect("open");
         f.write_all(text.as_bytes()).expect("append");
     };
-    append("{\"batch_step\":3}\n{\"batch_st");
-    assert_eq!(next_event(&events), ("3".into(), serde_json::json!({"batch_step": 3})));
-    append("ep\":4}\n");
-    assert_eq!(next_event(&events), ("4".into(), serde_json::json!({"batch_step": 4})), "the half line waited");
+    let (third, fourth) = (record(3), record(4));
+    let (head, tail) = fourth.split_at(12);
+    append(&format!("{third}{head}"));
+    assert_eq!(next(&events), ("3".into(), 3));
+    append(tail);
+    assert_eq!(next(&events), ("4".into(), 4), "the half line waited");
 
     // A reconnecting EventSource sends the last id it saw.
     let resumed = open_stream(&url, Some("3"), "0");
-    assert_eq!(next_event(&resumed), ("4".into(), serde_json::json!({"batch_step": 4})));
+    assert_eq!(next(&resumed), ("4".into(), 4));
 }
 
 /// Reads Server-Sent Events on a thread: (id, data) pairs.
@@ -843,7 +910,17 @@ fn check_every_file(run: &Path) -> BTreeSet<String> {
                 assert!(std::fs::metadata(dir.join("optimizer.bpk")).is_ok_and(|m| m.len() > 0), "{rel}");
                 checkpoints.insert(dir.file_name().expect("name").to_string_lossy().into_owned());
             }
-            "model.bpk" | "optimizer.bpk" => assert!(entry.with_file_name("checkpoint.json").is_file(), "{rel}"),
+            "model.bpk" | "optimizer.bpk" | "target.bpk" => {
+                assert!(entry.with_file_name("checkpoint.json").is_file(), "{rel}")
+            }
+            "training-state.json" => {
+                let v: serde_json::Value = serde_json::from_str(&text()).unwrap_or_else(|e| panic!("{rel}: {e}"));
+                assert_eq!(v["format"], "dqrm-loop-state", "{rel}");
+            }
+            "result.json" => {
+                let v: serde_json::Value = serde_json::from_str(&text()).unwrap_or_else(|e| panic!("{rel}: {e}"));
+                assert!(v["success_rate"].is_number(), "{rel}");
+            }
             _ => panic!("unexpected file {rel}"),
         }
     }

@@ -1,18 +1,20 @@
 //! The lab's state, plain and testable natively: the timeline on screen
 //! (a person's live scene or a replayed episode), the loaded policy and its
-//! heatmaps for the current state, the person's demonstrations and the RM
-//! built from them, the camera, and the arm's animation.
+//! heatmaps for the current state, the person's demonstrations (and the RM
+//! built from them: [`crate::demos`]), what the server lists, the camera,
+//! the arm's animation, and playback ([`App::advance`], which the page's
+//! frame loop calls between frames).
 
-use dqrm_shared::api::DemoUpload;
+use dqrm_shared::action::{Action, Primitive};
 use dqrm_shared::camera::Resolution;
-use dqrm_shared::env::{Action, Env, EnvConfig};
-use dqrm_shared::episode::{Episode, Source};
-use dqrm_shared::net::checkpoint::CheckpointMeta;
-use dqrm_shared::net::{encode_state, Heatmaps};
+use dqrm_shared::env::{Env, EnvConfig};
+use dqrm_shared::episode::Episode;
+use dqrm_shared::net::Heatmaps;
+use dqrm_shared::policy::PolicySpec;
 use dqrm_shared::render::RenderBox;
-use dqrm_shared::rm::{RewardMachine, RmState, PAPER_GAMMA};
 use dqrm_shared::task::TaskKind;
 
+use crate::catalog::Catalog;
 use crate::scene::{self, ArmPose};
 use crate::share::SharedState;
 use crate::timeline::{Timeline, TimelineError};
@@ -22,43 +24,31 @@ use crate::view::{OrbitCamera, Preset};
 /// 0.5 m/s; the page plays them faster.
 pub const PLAYBACK_SPEED: f32 = 3.0;
 
-/// A trained policy loaded from a run's checkpoint.
-pub struct Policy {
+/// A trained policy loaded from a run's checkpoint (its network lives in
+/// the inference worker, under [`LoadedPolicy::key`]).
+pub struct LoadedPolicy {
     pub run: String,
     pub checkpoint: String,
-    pub meta: CheckpointMeta,
-    pub rm: RewardMachine,
-    pub mask_invalid: bool,
+    pub spec: PolicySpec,
 }
 
-impl Policy {
-    /// Why the policy cannot act in `config`'s scenes, if it cannot.
-    pub fn mismatch(&self, config: EnvConfig) -> Option<String> {
-        let (task, res) = (self.meta.task, self.meta.input.resolution);
-        (config.task != task || config.resolution != res).then(|| {
-            format!(
-                "the checkpoint was trained on {task} at {res}; the scene is {} at {}",
-                config.task, config.resolution
-            )
-        })
+impl LoadedPolicy {
+    /// The worker's name for the network: `run/checkpoint`.
+    pub fn key(&self) -> String {
+        format!("{}/{}", self.run, self.checkpoint)
     }
 
-    pub fn rm_state(&self, env: &Env) -> RmState {
-        self.rm.state_of(env.features())
+    /// Why the policy cannot act in `config`'s scenes, if it cannot.
+    pub fn mismatch(&self, config: &EnvConfig) -> Option<String> {
+        self.spec.mismatch(config)
     }
 
     /// The network input for `env`'s current state.
     pub fn input(&self, env: &Env) -> Result<Vec<f32>, String> {
-        if let Some(why) = self.mismatch(*env.config()) {
-            return Err(why);
+        match self.mismatch(env.config()) {
+            Some(why) => Err(why),
+            None => Ok(self.spec.observe(env)),
         }
-        let (rgb, held) = (&env.frame().rgb, env.held_colour());
-        Ok(encode_state(&self.meta.input, self.meta.scheme, &self.rm, rgb, held, self.rm_state(env)))
-    }
-
-    /// The greedy action in `heatmaps` of a state of `env`.
-    pub fn greedy(&self, heatmaps: &Heatmaps, env: &Env) -> (Action, f32) {
-        heatmaps.greedy_masked(self.mask_invalid, env.world().held().is_some())
     }
 }
 
@@ -80,6 +70,28 @@ pub struct HeatState {
     pub heatmaps: Heatmaps,
     /// Inference time in the worker, milliseconds.
     pub ms: f64,
+    /// The page's wait for them (messages both ways and the forward pass).
+    pub roundtrip_ms: f64,
+}
+
+/// The mouse over one of the heatmaps, at camera pixel `(u, v)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Hover {
+    pub map: Primitive,
+    pub u: u32,
+    pub v: u32,
+}
+
+/// What [`App::advance`] did.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Advance {
+    /// Nothing changed: the arm is still moving, nothing plays, or the
+    /// policy's heatmaps are still coming.
+    Idle,
+    /// The cursor moved a step, the policy acted, or playback reached the end.
+    Moved,
+    /// The step could not be taken; playback stopped.
+    Failed(String),
 }
 
 /// The arm moving through step `step` (from state `step - 1` to `step`).
@@ -94,13 +106,20 @@ pub struct Animation {
 pub struct App {
     pub timeline: Timeline,
     pub mode: Mode,
-    pub policy: Option<Policy>,
+    pub policy: Option<LoadedPolicy>,
     pub heat: Option<HeatState>,
+    /// Why there are no heatmaps for the current state, when there cannot be.
+    pub heat_note: Option<String>,
+    pub hover: Option<Hover>,
     /// Demonstrations the person made (uploaded or not yet).
     pub demos: Vec<Episode>,
     pub camera: OrbitCamera,
     pub animation: Option<Animation>,
+    /// The timeline plays forward, a step at a time.
     pub playing: bool,
+    /// The greedy policy acts by itself until the episode ends.
+    pub autoplay: bool,
+    pub catalog: Catalog,
 }
 
 impl App {
@@ -110,10 +129,14 @@ impl App {
             mode: Mode::Live,
             policy: None,
             heat: None,
+            heat_note: None,
+            hover: None,
             demos: vec![],
             camera: OrbitCamera::preset(Preset::Front),
             animation: None,
             playing: false,
+            autoplay: false,
+            catalog: Catalog::default(),
         }
     }
 
@@ -121,8 +144,14 @@ impl App {
     pub fn go_live(&mut self, task: TaskKind, resolution: Resolution, seed: u64) {
         self.timeline = Timeline::new(EnvConfig::paper(task).with_resolution(resolution), seed);
         self.mode = Mode::Live;
+        self.stop();
+    }
+
+    /// Stops the arm, playback and the policy.
+    fn stop(&mut self) {
         self.animation = None;
         self.playing = false;
+        self.autoplay = false;
     }
 
     /// A shared link's state, replayed live.
@@ -148,8 +177,7 @@ impl App {
     pub fn open_replay(&mut self, mode: Mode, episode: &Episode) -> Result<(), TimelineError> {
         self.timeline = Timeline::from_episode(episode)?;
         self.mode = mode;
-        self.animation = None;
-        self.playing = false;
+        self.stop();
         Ok(())
     }
 
@@ -246,56 +274,85 @@ impl App {
             return None;
         }
         let (policy, heat) = (self.policy.as_ref()?, self.current_heat()?);
-        Some(policy.greedy(&heat.heatmaps, self.timeline.env()))
+        Some(policy.spec.greedy(&heat.heatmaps, self.timeline.env()))
     }
 
-    /// The demonstration to upload: the live scene once it reached the goal.
-    pub fn upload(&self) -> Option<DemoUpload> {
-        let env = self.timeline.env();
-        (self.is_live() && env.is_goal()).then(|| {
-            let config = self.timeline.config();
-            DemoUpload {
-                task: config.task,
-                seed: self.timeline.seed(),
-                resolution: config.resolution,
-                horizon: config.horizon,
-                actions: self.timeline.actions(),
+    /// Takes the policy's greedy action, once the current state's heatmaps
+    /// are in.
+    pub fn greedy_step(&mut self, now_ms: f64) -> Result<(), String> {
+        let Some((action, _)) = self.greedy() else {
+            let (config, done) = (self.timeline.config(), self.timeline.env().is_done());
+            return Err(match &self.policy {
+                None => "load a checkpoint first (Policy: run and checkpoint)".into(),
+                Some(p) => p.mismatch(&config).unwrap_or_else(|| {
+                    let why = if done { "the episode is over" } else { "the heatmaps are still coming" };
+                    why.into()
+                }),
+            });
+        };
+        self.act(action, now_ms)
+    }
+
+    /// Makes `policy` the page's; a live scene it was not trained on is
+    /// replaced by one it knows (its task at its resolution, same seed).
+    pub fn set_policy(&mut self, policy: LoadedPolicy) {
+        if policy.mismatch(&self.timeline.config()).is_some() && self.is_live() {
+            let seed = self.timeline.seed();
+            self.go_live(policy.spec.task, policy.spec.input.resolution, seed);
+        }
+        self.heat = None;
+        self.heat_note = None;
+        self.policy = Some(policy);
+    }
+
+    /// Playback between frames: once the arm has stopped, the timeline
+    /// plays on a step, or the greedy policy acts in a live scene (once its
+    /// heatmaps are in) until the episode ends.
+    pub fn advance(&mut self, now_ms: f64) -> Advance {
+        if self.animating(now_ms) {
+            return Advance::Idle;
+        }
+        if self.playing {
+            let k = self.timeline.cursor();
+            if k >= self.timeline.len() {
+                self.playing = false;
+                return Advance::Moved;
             }
-        })
-    }
-
-    /// Records the live scene as one of the person's demonstrations.
-    pub fn keep_demo(&mut self) -> Result<(), String> {
-        let episode = self.timeline.episode(Source::Human).map_err(|e| e.to_string())?;
-        self.add_demo(episode);
-        Ok(())
-    }
-
-    /// Adds a demonstration unless the same one (seed and final state) is
-    /// already there.
-    pub fn add_demo(&mut self, episode: Episode) {
-        if !self.demos.iter().any(|d| d.final_state_hash == episode.final_state_hash && d.seed == episode.seed) {
-            self.demos.push(episode);
+            return match self.seek(k + 1, now_ms) {
+                Ok(()) => Advance::Moved,
+                Err(e) => {
+                    self.playing = false;
+                    Advance::Failed(e)
+                }
+            };
+        }
+        if !(self.autoplay && self.is_live()) {
+            return Advance::Idle;
+        }
+        if self.timeline.env().is_done() {
+            self.autoplay = false;
+            return Advance::Idle;
+        }
+        let Some((action, _)) = self.greedy() else { return Advance::Idle };
+        match self.act(action, now_ms) {
+            Ok(()) => Advance::Moved,
+            Err(e) => {
+                self.autoplay = false;
+                Advance::Failed(e)
+            }
         }
     }
 
-    /// The RM built from the person's demonstrations of the current task.
-    pub fn demo_rm(&self) -> Option<RewardMachine> {
-        let task = self.timeline.config().task;
-        let demos: Vec<_> = self.demos.iter().filter(|d| d.task == task).map(Episode::abstract_demo).collect();
-        (!demos.is_empty()).then(|| RewardMachine::from_demonstrations(task, PAPER_GAMMA, &demos))
-    }
-
-    /// The RM to show and the current state in it: the person's own when
-    /// they have demonstrations of this task, else the policy's.
-    pub fn rm_view(&self) -> Option<(RewardMachine, RmState, &'static str)> {
-        let features = self.timeline.env().features();
-        if let Some(rm) = self.demo_rm() {
-            let u = rm.state_of(features);
-            return Some((rm, u, "built from your demonstrations"));
+    /// The Q value under the mouse, once the current state's heatmaps are in.
+    pub fn readout(&self) -> Option<String> {
+        let (hover, heat) = (self.hover?, self.current_heat()?);
+        let Hover { map, u, v } = hover;
+        if !heat.heatmaps.resolution.contains(u, v) {
+            return None;
         }
-        let policy = self.policy.as_ref().filter(|p| p.meta.task == self.timeline.config().task)?;
-        Some((policy.rm.clone(), policy.rm.state_of(features), "the policy's reward machine"))
+        let which = if map == Primitive::Pick { "pick" } else { "place" };
+        let q = heat.heatmaps.q(Action { primitive: map, u, v });
+        Some(format!("{which} Q at pixel ({u}, {v}) = {q:.4}"))
     }
 }
 
@@ -304,52 +361,4 @@ fn elapsed_s(a: &Animation, now_ms: f64) -> f32 {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::timeline::tests::oracle_episode as oracle;
-
-    #[test]
-    fn a_demonstration_by_clicks_is_uploadable_and_builds_an_rm() {
-        let episode = oracle(1);
-        let mut app = App::new(TaskKind::Stack, Resolution::SMALL, 1);
-        assert!(app.upload().is_none() && app.rm_view().is_none());
-        for a in episode.actions() {
-            app.click(a.u, a.v, 0.0).expect("click");
-            assert!(app.animating(1.0), "each step animates the arm");
-        }
-        assert!(!app.animating(1e9));
-        let upload = app.upload().expect("the goal was reached");
-        assert_eq!(upload.actions, episode.actions().collect::<Vec<_>>());
-        let recorded = dqrm_shared::demo::record(&upload, Default::default()).expect("the server would accept it");
-        assert_eq!(recorded.final_state_hash, episode.final_state_hash);
-        app.keep_demo().expect("kept");
-        app.keep_demo().expect("kept once");
-        assert_eq!(app.demos.len(), 1);
-        let (rm, u, _) = app.rm_view().expect("an RM from one demonstration");
-        assert_eq!(rm.demonstrations, 1);
-        assert!(rm.is_goal(u), "the scene is at the goal");
-    }
-
-    #[test]
-    fn a_replay_is_read_only_and_a_shared_link_reopens_the_state() {
-        let episode = oracle(2);
-        let mut app = App::new(TaskKind::Stack, Resolution::SMALL, 0);
-        app.open_replay(Mode::Replay { run: "r".into(), file: "f".into(), index: 0 }, &episode).expect("replays");
-        assert!(app.click(1, 1, 0.0).is_err());
-        app.seek(usize::MAX, 0.0).expect("seek");
-        let link = app.share();
-        let mut other = App::new(TaskKind::Kitting, Resolution::SMALL, 9);
-        other.open_shared(&link).expect("opens");
-        assert_eq!(other.timeline.state_hash(), episode.final_state_hash);
-        assert!(other.is_live());
-    }
-
-    #[test]
-    fn the_scene_draws_the_static_parts_the_blocks_and_the_arm() {
-        let app = App::new(TaskKind::Stack, Resolution::SMALL, 3);
-        let boxes = app.boxes(0.0);
-        let layout = app.timeline.env().world().layout();
-        let blocks = app.timeline.env().world().num_blocks();
-        assert!(boxes.len() > dqrm_shared::world::static_boxes(layout).len() + blocks + 3);
-    }
-}
+mod tests;

@@ -2,8 +2,8 @@
 //! in the page's fragment (`#task=stack&seed=3&res=64x32&a=p12.20,l30.6`).
 //! Opening the link replays the actions in the browser's own world.
 
+use dqrm_shared::action::{Action, Primitive};
 use dqrm_shared::camera::Resolution;
-use dqrm_shared::env::{Action, Primitive};
 use dqrm_shared::task::TaskKind;
 
 /// What a link holds.

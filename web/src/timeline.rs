@@ -4,7 +4,8 @@
 //! over recorded steps, a demonstration's actions are cut at the cursor
 //! when the person acts again (like undo in an editor).
 
-use dqrm_shared::env::{Action, ActionError, Env, EnvConfig, EnvSnapshot, Primitive, StepInfo};
+use dqrm_shared::action::{Action, Primitive};
+use dqrm_shared::env::{ActionError, Env, EnvConfig, EnvSnapshot, StepInfo};
 use dqrm_shared::episode::{format_hash, Episode, EpisodeStep, ReplayError, Source};
 use dqrm_shared::world::SnapshotError;
 

@@ -12,13 +12,18 @@ use serde::{Deserialize, Serialize};
 use super::{FcnConfig, InputSpec, PickPlaceNet};
 use crate::episode::format_hash;
 use crate::hash::StateHasher;
-use crate::rm::RewardScheme;
+use crate::policy::PolicySpec;
+use crate::rm::format::RmFile;
+use crate::rm::{RewardMachine, RewardScheme};
 use crate::task::TaskKind;
 
 /// The `format` field of every checkpoint description.
 pub const CHECKPOINT_FORMAT: &str = "dqrm-checkpoint";
-/// The current version; readers accept every version up to it.
-pub const CHECKPOINT_VERSION: u32 = 1;
+/// The current version; readers accept every version up to it. Version 2
+/// holds the whole policy description (the RM and `mask_invalid`); a
+/// version 1 description found its RM in an `rm.json` beside it or in its
+/// run folder, and `mask_invalid` in the run's config.
+pub const CHECKPOINT_VERSION: u32 = 2;
 /// File names inside a checkpoint folder.
 pub const META_FILE: &str = "checkpoint.json";
 pub const WEIGHTS_FILE: &str = "model.bpk";
@@ -38,9 +43,16 @@ pub struct CheckpointMeta {
     pub episodes: u64,
     #[serde(default)]
     pub env_steps: u64,
-    /// The reward machine the network was trained with, relative to the
-    /// run folder (the agent needs it to know its RM state).
+    /// The reward machine the network was trained with (version 2 on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rm: Option<RmFile>,
+    /// Whether invalid primitives were masked (version 2 on; `false`
+    /// before, unless the run's config says otherwise).
     #[serde(default)]
+    pub mask_invalid: bool,
+    /// Version 1 only: the RM's file name relative to the run folder
+    /// (read, never written).
+    #[serde(default, skip_serializing)]
     pub rm_file: Option<String>,
     /// Size and FNV-1a hash of the weights file, to catch corruption.
     pub weights_len: u64,
@@ -58,6 +70,8 @@ pub enum CheckpointError {
     Version(u32),
     #[error("the description says {expected} input channels but the network has {found}")]
     Channels { expected: usize, found: usize },
+    #[error("a version 1 checkpoint needs the rm.json beside it or in its run folder")]
+    NoRm,
     #[error("weights are corrupt: {0}")]
     Corrupt(String),
     #[error("weights do not fit this network ({0}); the checkpoint was made by an incompatible build")]
@@ -71,27 +85,42 @@ pub fn weights_hash(bytes: &[u8]) -> String {
     format_hash(h.finish())
 }
 
-/// The description and weight bytes of `net`.
+/// The weights of `net` as a burnpack record (a checkpoint's `model.bpk`).
+pub fn weights_bytes(net: &PickPlaceNet) -> Vec<u8> {
+    net.clone().into_record().into_bytes().expect("a network's record should always encode").to_vec()
+}
+
+/// A network of `config` with the weights of [`weights_bytes`] (unchecked
+/// against a description: [`CheckpointMeta::load`] checks first).
+pub fn load_weights(config: &FcnConfig, weights: &[u8], device: &Device) -> Result<PickPlaceNet, CheckpointError> {
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(weights.to_vec()))
+        .map_err(|e| CheckpointError::Corrupt(e.to_string()))?;
+    PickPlaceNet::new(config, device).try_load_record(record).map_err(|e| CheckpointError::Incompatible(e.to_string()))
+}
+
+/// The description and weight bytes of `net`, a network of `policy`
+/// built by `net_config`, after `batch_steps` updates and `episodes`.
 pub fn save(
     net: &PickPlaceNet,
-    task: TaskKind,
-    scheme: RewardScheme,
-    input: InputSpec,
+    policy: &PolicySpec,
     net_config: FcnConfig,
     batch_steps: u64,
     episodes: u64,
+    env_steps: u64,
 ) -> (CheckpointMeta, Vec<u8>) {
-    let bytes = net.clone().into_record().into_bytes().expect("a network's record should always encode").to_vec();
+    let bytes = weights_bytes(net);
     let meta = CheckpointMeta {
         format: CHECKPOINT_FORMAT.into(),
         version: CHECKPOINT_VERSION,
-        task,
-        scheme,
-        input,
+        task: policy.task,
+        scheme: policy.scheme,
+        input: policy.input,
         net: net_config,
         batch_steps,
         episodes,
-        env_steps: 0,
+        env_steps,
+        rm: Some(policy.rm.to_file()),
+        mask_invalid: policy.mask_invalid,
         rm_file: None,
         weights_len: bytes.len() as u64,
         weights_hash: weights_hash(&bytes),
@@ -119,6 +148,28 @@ impl CheckpointMeta {
         Ok(meta)
     }
 
+    /// Whether the description holds the whole policy (version 2 on); a
+    /// version 1 reader also needs [`Self::policy`]'s `older` parts.
+    pub fn is_complete(&self) -> bool {
+        self.rm.is_some()
+    }
+
+    /// The policy this checkpoint describes. A version 1 description holds
+    /// neither the RM nor `mask_invalid`: `older` gives the ones its folder
+    /// or run had (ignored by later versions).
+    pub fn policy(&self, older: Option<(RewardMachine, bool)>) -> Result<PolicySpec, CheckpointError> {
+        let (rm, mask_invalid) = match (&self.rm, older) {
+            (Some(file), _) => (
+                RewardMachine::from_file(file.clone()).map_err(|e| CheckpointError::Parse(e.to_string()))?,
+                self.mask_invalid,
+            ),
+            (None, Some(older)) => older,
+            (None, None) => return Err(CheckpointError::NoRm),
+        };
+        PolicySpec::new(self.task, self.scheme, self.input, rm, mask_invalid)
+            .map_err(|e| CheckpointError::Parse(e.to_string()))
+    }
+
     /// The network with these weights, on `device`.
     pub fn load(&self, weights: &[u8], device: &Device) -> Result<PickPlaceNet, CheckpointError> {
         if weights.len() as u64 != self.weights_len || weights_hash(weights) != self.weights_hash {
@@ -130,10 +181,6 @@ impl CheckpointMeta {
                 self.weights_hash
             )));
         }
-        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(weights.to_vec()))
-            .map_err(|e| CheckpointError::Corrupt(e.to_string()))?;
-        PickPlaceNet::new(&self.net, device)
-            .try_load_record(record)
-            .map_err(|e| CheckpointError::Incompatible(e.to_string()))
+        load_weights(&self.net, weights, device)
     }
 }

@@ -5,16 +5,17 @@
 pub mod checkpoint;
 pub mod fcn;
 pub mod input;
-pub mod kernels;
-pub mod nhwc;
 
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::action::{Action, Primitive};
 use crate::camera::Resolution;
-use crate::env::{Action, Primitive};
 use crate::rm::{RewardMachine, RewardScheme, RmState};
 use crate::world::BlockColour;
+/// The channels-last CPU path: the burn extension of the `dqrm-kernels`
+/// crate.
+pub use dqrm_kernels::burn as nhwc;
 pub use fcn::{Fcn, FcnConfig};
 pub use input::InputSpec;
 

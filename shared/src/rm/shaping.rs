@@ -18,8 +18,10 @@ pub enum RewardScheme {
     /// +0.5 on reaching the goal, else 0; sees RGB (and the held block).
     Dqn,
     /// DQN's rewards; also sees the RM state as one-hot channels.
+    #[serde(alias = "dqn-as")]
     DqnAs,
     /// Shaped rewards; sees what DQN sees.
+    #[serde(alias = "dqn-rs")]
     DqnRs,
     /// Shaped rewards and the RM state: DQN(AS) + DQN(RS).
     Dqrm,

@@ -8,7 +8,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::{pixel_over, rests_in_plate, rests_on_table, sample_positions, OracleOrder, TaskKind, TaskSpec};
-use crate::env::{Action, Env};
+use crate::action::Action;
+use crate::env::Env;
 use crate::features::FeatureSet;
 use crate::policy::Policy;
 use crate::scene::{plate_centre, BLOCK_HALF, CONTAINER_CENTRE, CONTAINER_INNER, CONTAINER_WALL_T, WORKSPACE_Y};

@@ -11,7 +11,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::{pixel_over, rests_on, rests_on_table, sample_positions, OracleOrder, TaskKind, TaskSpec};
-use crate::env::{Action, Env};
+use crate::action::Action;
+use crate::env::Env;
 use crate::features::FeatureSet;
 use crate::policy::Policy;
 use crate::scene::{BLOCK_HALF, WORKSPACE_Y};

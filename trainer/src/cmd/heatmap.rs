@@ -4,10 +4,13 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use dqrm_shared::env::{Action, Env, EnvConfig};
+use dqrm_shared::action::Action;
+use dqrm_shared::env::{Env, EnvConfig};
 use dqrm_shared::seeds::test_seed;
 
 use crate::image::{encode_rgb, heat_rgb};
+use crate::rundir::CheckpointDir;
+use crate::train::agent::Agent;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -29,10 +32,10 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let (dir, root) = super::train::checkpoint_dirs(&args.checkpoint)?;
-    let agent = super::train::load_agent(&dir, &root, "flex")?;
-    let mut env =
-        Env::new(EnvConfig::paper(agent.rm.task).with_resolution(agent.spec.resolution), test_seed(args.seed));
+    let checkpoint = CheckpointDir::resolve(&args.checkpoint)?;
+    let agent = Agent::load(&checkpoint, burn::prelude::Device::flex())?;
+    let env_config = EnvConfig::paper(agent.spec.task).with_resolution(agent.spec.input.resolution);
+    let mut env = Env::new(env_config, test_seed(args.seed));
     for _ in 0..args.steps {
         if env.is_done() {
             break;

@@ -9,15 +9,5 @@ pub mod render;
 pub mod replay;
 pub mod rm;
 pub mod serve;
+pub mod sweep;
 pub mod train;
-
-use dqrm_shared::task::OracleOrder;
-
-/// `--order fixed|arbitrary`.
-pub fn parse_order(s: &str) -> Result<OracleOrder, String> {
-    match s {
-        "fixed" => Ok(OracleOrder::Fixed),
-        "arbitrary" => Ok(OracleOrder::Arbitrary),
-        _ => Err(format!("unknown order {s:?}; use fixed or arbitrary")),
-    }
-}

@@ -12,14 +12,14 @@ use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
-use dqrm_shared::api::{check_name, CheckpointList, CheckpointSummary, ErrorCode};
+use dqrm_shared::api::{check_name, CheckpointList, CheckpointSummary};
 use dqrm_shared::net::checkpoint::{weights_hash, CheckpointMeta, META_FILE, WEIGHTS_FILE};
 
 use super::error::{ApiResult, Failure};
 use super::extract::ApiPath;
 use super::runs::open_run;
 use super::{blocking, Lab};
-use crate::train::rundir::{is_checkpoint_name, RunDir};
+use crate::rundir::{self, is_checkpoint_name, RunDir};
 
 const IMMUTABLE: &str = "public, max-age=31536000, immutable";
 
@@ -29,43 +29,24 @@ pub fn routes() -> Router<Arc<Lab>> {
         .route("/api/runs/{run}/checkpoints/{name}/{file}", get(download))
 }
 
-/// The published checkpoints of `run` (folders `step-<n>` whose description
-/// parses), by batch steps.
+/// The published checkpoints of `run`, by batch steps.
 pub fn list_in(run: &RunDir) -> anyhow::Result<Vec<CheckpointSummary>> {
-    let dir = run.checkpoints();
-    let entries = match fs::read_dir(&dir) {
-        Ok(entries) => entries,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(vec![]),
-        Err(e) => return Err(e.into()),
+    let summary = |c: rundir::checkpoints::Listed| CheckpointSummary {
+        name: c.name,
+        batch_steps: c.meta.batch_steps,
+        episodes: c.meta.episodes,
+        env_steps: c.meta.env_steps,
+        weights_len: c.meta.weights_len,
+        weights_hash: c.meta.weights_hash,
     };
-    let mut out = vec![];
-    for entry in entries.flatten() {
-        let name = entry.file_name().to_string_lossy().into_owned();
-        if !is_checkpoint_name(&name) {
-            continue; // also skips a `.step-<n>.<pid>.tmp` folder being written
-        }
-        if let Ok(text) = fs::read_to_string(entry.path().join(META_FILE)) {
-            if let Ok(meta) = CheckpointMeta::from_json(&text) {
-                out.push(CheckpointSummary {
-                    name,
-                    batch_steps: meta.batch_steps,
-                    episodes: meta.episodes,
-                    env_steps: meta.env_steps,
-                    weights_len: meta.weights_len,
-                    weights_hash: meta.weights_hash,
-                });
-            }
-        }
-    }
-    out.sort_by_key(|c| c.batch_steps);
-    Ok(out)
+    Ok(run.list_checkpoints()?.into_iter().map(summary).collect())
 }
 
 async fn list(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> ApiResult<Json<CheckpointList>> {
     blocking(move || {
         let run = open_run(&lab, &name)?;
         let checkpoints = list_in(&run)?;
-        let latest = run.latest().ok().flatten().and_then(|p| Some(p.file_name()?.to_string_lossy().into_owned()));
+        let latest = run.latest_name().ok().flatten();
         Ok(Json(CheckpointList { checkpoints, latest }))
     })
     .await
@@ -85,13 +66,13 @@ async fn download(
     }
     let if_none_match = headers.get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok()).map(str::to_string);
     blocking(move || {
-        let dir = open_run(&lab, &run)?.checkpoints().join(&name);
+        let dir = open_run(&lab, &run)?.checkpoint(&name).dir;
         let meta_bytes = fs::read(dir.join(META_FILE))
             .map_err(|_| Failure::not_found(format!("run {run:?} has no checkpoint {name:?}")))?;
         let meta = std::str::from_utf8(&meta_bytes)
             .ok()
             .and_then(|text| CheckpointMeta::from_json(text).ok())
-            .ok_or_else(|| corrupt(format!("{name}/{META_FILE} is not a valid checkpoint description")))?;
+            .ok_or_else(|| Failure::corrupt(format!("{name}/{META_FILE} is not a valid checkpoint description")))?;
         // The description's tag is the same FNV-1a over its own bytes.
         let (etag, content_type) = match file.as_str() {
             META_FILE => (format!("\"{}\"", weights_hash(&meta_bytes)), "application/json"),
@@ -113,15 +94,14 @@ async fn download(
 
 /// The weights, if their length and hash are the description's.
 fn verified_weights(dir: &std::path::Path, meta: &CheckpointMeta, name: &str) -> ApiResult<Vec<u8>> {
-    let bytes = fs::read(dir.join(WEIGHTS_FILE)).map_err(|e| corrupt(format!("{name}/{WEIGHTS_FILE}: {e}")))?;
+    let bytes =
+        fs::read(dir.join(WEIGHTS_FILE)).map_err(|e| Failure::corrupt(format!("{name}/{WEIGHTS_FILE}: {e}")))?;
     if bytes.len() as u64 != meta.weights_len || weights_hash(&bytes) != meta.weights_hash {
-        return Err(corrupt(format!("{name}/{WEIGHTS_FILE} does not match its description's length and hash")));
+        return Err(Failure::corrupt(format!(
+            "{name}/{WEIGHTS_FILE} does not match its description's length and hash"
+        )));
     }
     Ok(bytes)
-}
-
-fn corrupt(detail: String) -> Failure {
-    Failure::new(StatusCode::INTERNAL_SERVER_ERROR, ErrorCode::Corrupt, detail)
 }
 
 /// `If-None-Match`: `*` or a list of tags, weak ones compared weakly.

@@ -25,7 +25,7 @@ pub fn routes() -> Router<Arc<Lab>> {
 }
 
 async fn list_run(State(lab): State<Arc<Lab>>, ApiPath(run): ApiPath<String>) -> ApiResult<Json<EpisodeFileList>> {
-    blocking(move || list(&open_run(&lab, &run)?.root.join("episodes")).map(Json)).await
+    blocking(move || list(&open_run(&lab, &run)?.episodes_dir()).map(Json)).await
 }
 
 async fn get_run(
@@ -33,7 +33,7 @@ async fn get_run(
     ApiPath((run, name)): ApiPath<(String, String)>,
 ) -> ApiResult<Json<EpisodeFile>> {
     check_name(&name)?;
-    blocking(move || read(&open_run(&lab, &run)?.root.join("episodes"), &name).map(Json)).await
+    blocking(move || read(&open_run(&lab, &run)?.episodes_dir(), &name).map(Json)).await
 }
 
 async fn get_demo(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> ApiResult<Json<EpisodeFile>> {

@@ -31,6 +31,11 @@ impl Failure {
         Self::new(StatusCode::INTERNAL_SERVER_ERROR, ErrorCode::Internal, detail.to_string())
     }
 
+    /// A stored file that does not read or does not match its description.
+    pub fn corrupt(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::INTERNAL_SERVER_ERROR, ErrorCode::Corrupt, detail)
+    }
+
     pub fn too_large() -> Self {
         let detail = format!("the body is larger than {} bytes", dqrm_shared::api::MAX_BODY_BYTES);
         Self::new(StatusCode::PAYLOAD_TOO_LARGE, ErrorCode::TooLarge, detail)

@@ -15,13 +15,13 @@ use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::routing::get;
 use axum::{Json, Router};
 use dqrm_shared::api::{MetricsPage, MetricsQuery, MAX_METRICS_PAGE};
+use dqrm_shared::metrics::MetricRecord;
 use futures_util::stream::{self, Stream};
 
 use super::error::{ApiResult, Failure};
 use super::extract::{ApiPath, ApiQuery};
 use super::runs::open_run;
 use super::{blocking, Lab};
-use crate::train::rundir::METRICS_FILE;
 
 /// How often a stream looks for new lines.
 const STREAM_POLL: Duration = Duration::from_millis(250);
@@ -39,7 +39,7 @@ async fn metrics(
 ) -> ApiResult<Json<MetricsPage>> {
     blocking(move || {
         let run = open_run(&lab, &name)?;
-        let mut tail = MetricsTail::new(run.root.join(METRICS_FILE), query.since);
+        let mut tail = MetricsTail::new(run.metrics_path(), query.since);
         let (records, more) = tail.read(MAX_METRICS_PAGE).map_err(|e| Failure::internal(format!("metrics: {e}")))?;
         let records = records.into_iter().map(|(_, r)| r).collect();
         Ok(Json(MetricsPage { records, next: tail.lines.max(query.since), more }))
@@ -58,26 +58,25 @@ async fn metrics_stream(
 ) -> ApiResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
     let run = open_run(&lab, &name)?;
     let resume = headers.get("last-event-id").and_then(|v| v.to_str().ok()?.parse::<u64>().ok());
-    let tail = MetricsTail::new(run.root.join(METRICS_FILE), resume.unwrap_or(query.since));
-    let events =
-        stream::unfold((tail, VecDeque::<(u64, serde_json::Value)>::new()), |(mut tail, mut pending)| async move {
-            loop {
-                if let Some((cursor, record)) = pending.pop_front() {
-                    let event = Event::default().id(cursor.to_string()).data(record.to_string());
-                    return Some((Ok(event), (tail, pending)));
-                }
-                tokio::time::sleep(STREAM_POLL).await;
-                let (back, read) = tokio::task::spawn_blocking(move || {
-                    let read = tail.read(MAX_METRICS_PAGE);
-                    (tail, read)
-                })
-                .await
-                .ok()?;
-                tail = back;
-                // A file that cannot be read ends the stream; the client reconnects.
-                pending.extend(read.ok()?.0);
+    let tail = MetricsTail::new(run.metrics_path(), resume.unwrap_or(query.since));
+    let events = stream::unfold((tail, VecDeque::<(u64, MetricRecord)>::new()), |(mut tail, mut pending)| async move {
+        loop {
+            if let Some((cursor, record)) = pending.pop_front() {
+                let event = Event::default().id(cursor.to_string()).data(record.to_json_line());
+                return Some((Ok(event), (tail, pending)));
             }
-        });
+            tokio::time::sleep(STREAM_POLL).await;
+            let (back, read) = tokio::task::spawn_blocking(move || {
+                let read = tail.read(MAX_METRICS_PAGE);
+                (tail, read)
+            })
+            .await
+            .ok()?;
+            tail = back;
+            // A file that cannot be read ends the stream; the client reconnects.
+            pending.extend(read.ok()?.0);
+        }
+    });
     Ok(Sse::new(events).keep_alive(KeepAlive::default()))
 }
 
@@ -99,7 +98,7 @@ impl MetricsTail {
 
     /// Up to `limit` new records, each with the cursor after it, and
     /// whether complete lines were left unread.
-    fn read(&mut self, limit: usize) -> std::io::Result<(Vec<(u64, serde_json::Value)>, bool)> {
+    fn read(&mut self, limit: usize) -> std::io::Result<(Vec<(u64, MetricRecord)>, bool)> {
         let mut file = match fs::File::open(&self.path) {
             Ok(f) => f,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((vec![], false)),
@@ -116,7 +115,8 @@ impl MetricsTail {
             self.offset += line.len() as u64;
             self.lines += 1;
             // A complete line that does not parse is skipped, not fatal.
-            if let (true, Ok(record)) = (self.lines > self.since, serde_json::from_slice(line)) {
+            let record = std::str::from_utf8(line).ok().and_then(|l| MetricRecord::from_json_line(l).ok());
+            if let (true, Some(record)) = (self.lines > self.since, record) {
                 records.push((self.lines, record));
             }
         }
@@ -131,19 +131,23 @@ mod tests {
     #[test]
     fn tail_reads_complete_lines_after_the_cursor_a_page_at_a_time() {
         let path = std::env::temp_dir().join(format!("dqrm-metrics-tail-{}.jsonl", std::process::id()));
-        fs::write(&path, "{\"a\":1}\nnot json\n{\"a\":3}\n{\"a\":4}\n{\"a\"").expect("write");
+        let line = |n: u64| format!("{{\"batch_step\":{n},\"episode\":0,\"losses/td\":0.5}}\n");
+        let step = |r: &(u64, MetricRecord)| (r.0, r.1.at.batch_step);
+        let text = format!("{}not json\n{}{}{{\"a\"", line(1), line(3), line(4));
+        fs::write(&path, &text).expect("write");
         let mut tail = MetricsTail::new(path.clone(), 0);
         let (records, more) = tail.read(1).expect("reads");
-        assert_eq!((records, more), (vec![(1, serde_json::json!({"a": 1}))], true));
+        assert_eq!((records.iter().map(step).collect::<Vec<_>>(), more), (vec![(1, 1)], true));
         // The unparseable line is counted but not returned; the last line
         // has no newline yet.
         let (records, more) = tail.read(10).expect("reads");
-        assert_eq!(records, vec![(3, serde_json::json!({"a": 3})), (4, serde_json::json!({"a": 4}))]);
+        assert_eq!(records.iter().map(step).collect::<Vec<_>>(), vec![(3, 3), (4, 4)]);
         assert!(!more);
-        fs::write(&path, "{\"a\":1}\nnot json\n{\"a\":3}\n{\"a\":4}\n{\"a\":5}\n").expect("complete it");
-        assert_eq!(tail.read(10).expect("reads").0, vec![(5, serde_json::json!({"a": 5}))]);
+        let text = format!("{}not json\n{}{}{}", line(1), line(3), line(4), line(5));
+        fs::write(&path, &text).expect("complete it");
+        assert_eq!(tail.read(10).expect("reads").0.iter().map(step).collect::<Vec<_>>(), vec![(5, 5)]);
         let mut skipping = MetricsTail::new(path, 4);
-        assert_eq!(skipping.read(10).expect("reads").0, vec![(5, serde_json::json!({"a": 5}))]);
+        assert_eq!(skipping.read(10).expect("reads").0.iter().map(step).collect::<Vec<_>>(), vec![(5, 5)]);
         assert_eq!(skipping.lines, 5);
     }
 }

@@ -10,12 +10,13 @@ use axum::http::header;
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
-use dqrm_shared::api::{check_name, PlotList, RunDetail, RunList, RunSummary};
+use dqrm_shared::api::{check_name, PlotList, RunDetail, RunList, RunSummary, UnreadableRun};
 
 use super::error::{ApiResult, Failure};
 use super::extract::ApiPath;
-use super::{blocking, checkpoints, Lab};
-use crate::train::rundir::{RunDir, CONFIG_FILE, RM_FILE};
+use super::{blocking, Lab};
+use crate::config::TrainConfig;
+use crate::rundir::{self, Listed, RunDir, CONFIG_FILE};
 
 pub fn routes() -> Router<Arc<Lab>> {
     Router::new()
@@ -34,34 +35,27 @@ pub fn open_run(lab: &Lab, name: &str) -> ApiResult<RunDir> {
 
 async fn list(State(lab): State<Arc<Lab>>) -> ApiResult<Json<RunList>> {
     blocking(move || {
-        let mut runs = vec![];
-        let entries = match fs::read_dir(&lab.runs_dir) {
-            Ok(entries) => entries,
-            // No runs folder yet: nothing has been trained.
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Json(RunList { runs })),
-            Err(e) => return Err(Failure::internal(format!("reading {}: {e}", lab.runs_dir.display()))),
-        };
-        for entry in entries.flatten() {
-            let name = entry.file_name().to_string_lossy().into_owned();
-            // Folders that are not runs (no readable config) are not listed.
-            if let Ok(run) = open_run(&lab, &name) {
-                if let Ok(summary) = summary(&run, &name) {
-                    runs.push(summary);
-                }
+        let listed = rundir::list(&lab.runs_dir).map_err(|e| Failure::internal(format!("listing the runs: {e}")))?;
+        let (mut runs, mut unreadable) = (vec![], vec![]);
+        for Listed { name, run } in listed {
+            if check_name(&name).is_err() {
+                continue; // a folder no URL can name
+            }
+            match run.and_then(|(run, config)| summary(&run, &name, &config).map_err(|e| format!("{e:#}"))) {
+                Ok(summary) => runs.push(summary),
+                Err(error) => unreadable.push(UnreadableRun { name, error }),
             }
         }
-        runs.sort_by(|a, b| a.name.cmp(&b.name));
-        Ok(Json(RunList { runs }))
+        Ok(Json(RunList { runs, unreadable }))
     })
     .await
 }
 
-fn summary(run: &RunDir, name: &str) -> anyhow::Result<RunSummary> {
-    let config = run.read_config()?;
-    let checkpoints = checkpoints::list_in(run)?;
-    let latest = run.latest().ok().flatten().and_then(|p| Some(p.file_name()?.to_string_lossy().into_owned()));
+fn summary(run: &RunDir, name: &str, config: &TrainConfig) -> anyhow::Result<RunSummary> {
+    let checkpoints = run.list_checkpoints()?;
+    let latest = run.latest_name().ok().flatten();
     let latest_batch_steps =
-        latest.as_ref().and_then(|l| checkpoints.iter().find(|c| &c.name == l)).map(|c| c.batch_steps);
+        latest.as_ref().and_then(|l| checkpoints.iter().find(|c| &c.name == l)).map(|c| c.meta.batch_steps);
     Ok(RunSummary {
         name: name.to_string(),
         task: config.task,
@@ -78,9 +72,9 @@ fn summary(run: &RunDir, name: &str) -> anyhow::Result<RunSummary> {
 async fn detail(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> ApiResult<Json<RunDetail>> {
     blocking(move || {
         let run = open_run(&lab, &name)?;
-        let summary = summary(&run, &name)?;
-        let text = read_file(&run.root.join(CONFIG_FILE))?;
-        let config = serde_json::from_slice(&text).map_err(|e| Failure::internal(format!("{CONFIG_FILE}: {e}")))?;
+        let config = run.read_config().map_err(|e| Failure::corrupt(format!("{CONFIG_FILE}: {}", e.root_cause())))?;
+        let summary = summary(&run, &name, &config)?;
+        let config = serde_json::to_value(&config).map_err(Failure::internal)?;
         Ok(Json(RunDetail { summary, config }))
     })
     .await
@@ -88,7 +82,7 @@ async fn detail(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> 
 
 /// `rm.json` as the trainer wrote it (its format is `dqrm_shared::rm`'s).
 async fn rm(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> ApiResult<Response> {
-    let bytes = blocking(move || read_file(&open_run(&lab, &name)?.root.join(RM_FILE))).await?;
+    let bytes = blocking(move || read_file(&open_run(&lab, &name)?.rm_path())).await?;
     Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response())
 }
 

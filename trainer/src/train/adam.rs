@@ -1,49 +1,29 @@
 //! Adam, as burn's `Adam` computes it and with burn's state (so checkpoints
 //! are the same files), but on the CPU in one pass per parameter spread over
-//! every core. Burn's Flex backend runs each of Adam's dozen element-wise
-//! operations as its own single-threaded pass over the parameter: for the
-//! paper preset's 2 × 9.8 M parameters that was 0.11–0.14 s of each train
-//! step. Other devices (a GPU) keep burn's `Adam` itself.
+//! every core (the arithmetic: `dqrm_kernels::adam`). Burn's Flex backend
+//! runs each of Adam's dozen element-wise operations as its own
+//! single-threaded pass over the parameter: for the paper preset's
+//! 2 × 9.8 M parameters that was 0.11–0.14 s of each train step. Other
+//! devices (a GPU) keep burn's `Adam` itself.
 
 use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{backend_extension, Backend, Dispatch, DispatchDevice, Flex};
 use burn::optim::{Adam, AdamConfig, AdamState, AdaptiveMomentumState, LearningRate, ModuleOptimizer, Optimizer};
 use burn::prelude::*;
-use dqrm_shared::net::nhwc::values;
-use rayon::prelude::*;
+use dqrm_kernels::adam::{Hyper, Step};
+use dqrm_kernels::burn::values;
 
 /// Burn's `AdamConfig` defaults, named once here.
 const BETA_1: f32 = 0.9;
 const BETA_2: f32 = 0.999;
 const EPSILON: f32 = 1e-5;
+const HYPER: Hyper = Hyper { beta_1: BETA_1, beta_2: BETA_2, epsilon: EPSILON };
 
 /// The optimizer of every training run (no weight decay, no clipping).
 pub fn optimizer() -> ModuleOptimizer {
     let config = AdamConfig::new().with_beta_1(BETA_1).with_beta_2(BETA_2).with_epsilon(EPSILON);
     ModuleOptimizer::from(FusedAdam { burn: config.build() })
-}
-
-/// The scalars of one step (see [`Step::apply`]).
-#[derive(Clone, Copy, Debug)]
-struct Step {
-    lr: f32,
-    /// `√(1 − β₂ᵗ) / (1 − β₁ᵗ)`.
-    combined: f32,
-    /// `ε · √(1 − β₂ᵗ)`.
-    epsilon: f32,
-}
-
-impl Step {
-    fn at(time: usize, lr: LearningRate) -> Self {
-        let t = time as i32;
-        let bias_correction2_sqrt = (1.0 - BETA_2.powi(t)).sqrt();
-        Self {
-            lr: lr as f32,
-            combined: bias_correction2_sqrt / (1.0 - BETA_1.powi(t)),
-            epsilon: EPSILON * bias_correction2_sqrt,
-        }
-    }
 }
 
 #[derive(Clone)]
@@ -72,7 +52,7 @@ impl Optimizer for FusedAdam {
             Some(s) => (s.momentum.time + 1, s.momentum.moment_1, s.momentum.moment_2),
             None => (1, tensor.zeros_like(), tensor.zeros_like()),
         };
-        let k = Step::at(time, lr);
+        let k = HYPER.step(time, lr as f32);
         let [param, grad, m1, m2] = [tensor, grad, m1, m2].map(Tensor::into_dispatch);
         let (p, m1, m2) = <Dispatch as AdamBackend>::adam_step(param, grad, m1, m2, k.lr, k.combined, k.epsilon);
         let [p, m1, m2] = [p, m1, m2].map(Tensor::<D>::from_dispatch);
@@ -117,29 +97,8 @@ impl AdamBackend for Flex {
         let [mut p, mut m1, mut m2] = [p, m1, m2].map(contiguous);
         let g = values(&g);
         let k = Step { lr, combined, epsilon };
-        let (pv, m1v, m2v) = (p.storage_mut::<f32>(), m1.storage_mut::<f32>(), m2.storage_mut::<f32>());
-        let pv = pv.par_chunks_mut(CHUNK);
-        pv.zip(m1v.par_chunks_mut(CHUNK)).zip(m2v.par_chunks_mut(CHUNK)).zip(g.par_chunks(CHUNK)).for_each(
-            |(((p, m1), m2), g)| {
-                for (((p, m1), m2), &g) in p.iter_mut().zip(m1.iter_mut()).zip(m2.iter_mut()).zip(g) {
-                    *m1 = *m1 * BETA_1 + g * (1.0 - BETA_1);
-                    *m2 = *m2 * BETA_2 + (g * g) * (1.0 - BETA_2);
-                    *p = k.apply(*p, *m1, *m2);
-                }
-            },
-        );
+        HYPER.update(k, p.storage_mut::<f32>(), m1.storage_mut::<f32>(), m2.storage_mut::<f32>(), &g);
         (p, m1, m2)
-    }
-}
-
-/// Elements per task of the in-place pass.
-const CHUNK: usize = 1 << 14;
-
-impl Step {
-    /// Burn's update of one parameter from its new moments, in burn's order.
-    #[inline(always)]
-    fn apply(self, p: f32, m1: f32, m2: f32) -> f32 {
-        p - ((m1 * self.combined) / (m2.sqrt() + self.epsilon)) * self.lr
     }
 }
 

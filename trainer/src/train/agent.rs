@@ -1,45 +1,42 @@
-//! The learned agent: the two Q networks, the input it sees, and the reward
-//! machine that tells it its RM state. It implements the same `Policy` as
-//! the oracles.
+//! The learned agent: a policy description (`PolicySpec`: input, reward
+//! scheme, RM, masking) plus its two Q networks. It implements the same
+//! `Policy` as the oracles.
 
+use anyhow::{Context, Result};
 use burn::prelude::*;
-use dqrm_shared::env::{Action, Env, Primitive};
-use dqrm_shared::net::{encode_state, Heatmaps, InputSpec, PickPlaceNet};
-use dqrm_shared::policy::Policy;
-use dqrm_shared::rm::{RewardMachine, RewardScheme, RmState};
-use dqrm_shared::world::BlockColour;
+use dqrm_shared::action::{Action, Primitive};
+use dqrm_shared::env::Env;
+use dqrm_shared::net::{Heatmaps, PickPlaceNet};
+use dqrm_shared::policy::{Policy, PolicySpec};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
+use crate::rundir::CheckpointDir;
+
 /// A greedy agent over a (non-autodiff) network.
 pub struct Agent {
+    pub spec: PolicySpec,
     pub net: PickPlaceNet,
-    pub spec: InputSpec,
-    pub rm: RewardMachine,
-    pub scheme: RewardScheme,
-    pub mask_invalid: bool,
     pub device: Device,
 }
 
 impl Agent {
-    /// The encoded input of an observation in RM state `u`.
-    pub fn input(&self, rgb: &[u8], held: Option<BlockColour>, u: RmState) -> Vec<f32> {
-        encode_state(&self.spec, self.scheme, &self.rm, rgb, held, u)
-    }
-
-    /// The RM state of the environment's current abstract state.
-    pub fn rm_state(&self, env: &Env) -> RmState {
-        self.rm.state_of(env.features())
+    /// The policy of a checkpoint folder, on `device`.
+    pub fn load(checkpoint: &CheckpointDir, device: Device) -> Result<Self> {
+        let meta = checkpoint.read_meta()?;
+        let spec = checkpoint.policy(&meta)?;
+        let weights = checkpoint.read_weights()?;
+        let net = meta.load(&weights, &device).with_context(|| format!("loading {}", checkpoint.dir.display()))?;
+        Ok(Self { spec, net, device })
     }
 
     pub fn heatmaps(&self, env: &Env) -> Heatmaps {
-        let x = self.input(&env.frame().rgb, env.held_colour(), self.rm_state(env));
-        self.net.heatmaps(&self.spec, x, &self.device)
+        self.net.heatmaps(&self.spec.input, self.spec.observe(env), &self.device)
     }
 
     /// The greedy action and its Q.
     pub fn greedy(&self, env: &Env) -> (Action, f32) {
-        self.heatmaps(env).greedy_masked(self.mask_invalid, env.world().held().is_some())
+        self.spec.greedy(&self.heatmaps(env), env)
     }
 
     /// ε-greedy: a uniform random primitive at a uniform random pixel with
@@ -48,7 +45,7 @@ impl Agent {
     pub fn explore(&self, env: &Env, epsilon: f32, rng: &mut ChaCha8Rng) -> (Action, Option<f32>) {
         if rng.random::<f32>() < epsilon {
             let res = env.config().resolution;
-            let primitive = if self.mask_invalid {
+            let primitive = if self.spec.mask_invalid {
                 if env.world().held().is_some() {
                     Primitive::Place
                 } else {

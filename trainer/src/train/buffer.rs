@@ -41,16 +41,35 @@ impl Transition {
     }
 }
 
-/// A ring buffer of transitions.
+/// A ring buffer of transitions: push `k` (counting from 0) lands in slot
+/// `k mod capacity`.
 pub struct ReplayBuffer {
     capacity: usize,
     items: Vec<Transition>,
-    next: usize,
+    /// Transitions pushed so far.
+    pushed: u64,
 }
 
 impl ReplayBuffer {
     pub fn new(capacity: usize) -> Self {
-        Self { capacity, items: Vec::with_capacity(capacity.min(4096)), next: 0 }
+        Self { capacity, items: Vec::with_capacity(capacity.min(4096)), pushed: 0 }
+    }
+
+    /// The buffer after `pushed` pushes whose last ones were `recent` (at
+    /// least the last `min(pushed, capacity)` of them, oldest first): the
+    /// same slots as the buffer that saw every push.
+    pub fn from_recent(capacity: usize, pushed: u64, recent: Vec<Transition>) -> Self {
+        let kept = (pushed as usize).min(capacity);
+        assert!(recent.len() >= kept, "{} recent transitions cannot refill {kept} slots", recent.len());
+        let mut buffer = Self::new(capacity);
+        let skip = recent.len() - kept;
+        let first = pushed - kept as u64;
+        let mut slots: Vec<(usize, Transition)> =
+            recent.into_iter().skip(skip).enumerate().map(|(i, t)| ((first as usize + i) % capacity, t)).collect();
+        slots.sort_by_key(|(slot, _)| *slot);
+        buffer.items = slots.into_iter().map(|(_, t)| t).collect();
+        buffer.pushed = pushed;
+        buffer
     }
 
     /// Adds `t`, replacing the oldest when full.
@@ -58,9 +77,14 @@ impl ReplayBuffer {
         if self.items.len() < self.capacity {
             self.items.push(t);
         } else {
-            self.items[self.next] = t;
+            self.items[(self.pushed % self.capacity as u64) as usize] = t;
         }
-        self.next = (self.next + 1) % self.capacity;
+        self.pushed += 1;
+    }
+
+    /// Transitions pushed so far (not only those still held).
+    pub fn pushed(&self) -> u64 {
+        self.pushed
     }
 
     pub fn is_empty(&self) -> bool {
@@ -125,6 +149,20 @@ mod tests {
         let mut tags: Vec<u8> = b.items.iter().map(|x| x.rgb[0]).collect();
         tags.sort();
         assert_eq!(tags, [2, 3, 4]);
+    }
+
+    #[test]
+    fn a_buffer_rebuilt_from_its_recent_pushes_equals_the_one_that_saw_them_all() {
+        for (capacity, pushes) in [(3, 2), (3, 3), (3, 7), (4, 9)] {
+            let mut full = ReplayBuffer::new(capacity);
+            (0..pushes).for_each(|i| full.push(t(i)));
+            // One more recent push than needed, as a replay of whole
+            // episodes gives.
+            let recent: Vec<Transition> = (pushes.saturating_sub(capacity as u8 + 1)..pushes).map(t).collect();
+            let rebuilt = ReplayBuffer::from_recent(capacity, u64::from(pushes), recent);
+            assert_eq!(rebuilt.items, full.items, "capacity {capacity}, {pushes} pushes");
+            assert_eq!(rebuilt.pushed(), full.pushed());
+        }
     }
 
     #[test]

@@ -30,14 +30,14 @@ pub fn evaluate(agent: &Agent, config: EnvConfig, seeds: Range<u64>, checkpoint:
     let (mut successes, mut total_return, mut goal_steps) = (0u64, 0.0f64, 0u64);
     for i in seeds {
         env.reset(test_seed(i));
-        let source = Source::Agent { variant: agent.scheme.name().into(), checkpoint: checkpoint.into() };
+        let source = Source::Agent { variant: agent.spec.scheme.name().into(), checkpoint: checkpoint.into() };
         let mut episode = Episode::start(&env, source);
-        let mut u = agent.rm_state(&env);
+        let mut u = agent.spec.rm_state(&env);
         while !env.is_done() {
             let (action, q) = agent.greedy(&env);
             let Ok(step) = env.step(action) else { break };
-            let next = agent.rm.state_of(step.features);
-            let reward = agent.scheme.reward(&agent.rm, u, next);
+            let next = agent.spec.rm.state_of(step.features);
+            let reward = agent.spec.reward(u, next);
             total_return += f64::from(reward);
             let rm_state = match u {
                 dqrm_shared::rm::RmState::Known(i) => Some(i),

@@ -1,14 +1,12 @@
-//! Training DQN, DQN(AS), DQN(RS) and DQRM: configuration, buffers, the
-//! agent, the batch update, evaluation, runs on disk and plots. The loop
-//! itself is `run::train`.
+//! Training DQN, DQN(AS), DQN(RS) and DQRM: buffers, the agent, the batch
+//! update and evaluation. The loop itself is `run::train`; its
+//! settings are `crate::config`, its folder on disk `crate::rundir`.
 
 pub mod adam;
 pub mod agent;
 pub mod buffer;
-pub mod config;
 pub mod eval;
-pub mod plots;
+pub mod resume;
 pub mod run;
-pub mod rundir;
 pub mod step;
 pub mod warm;

@@ -6,26 +6,23 @@ use anyhow::{bail, Context, Result};
 use burn::prelude::*;
 use dqrm_shared::env::{Env, EnvConfig};
 use dqrm_shared::episode::Episode;
+use dqrm_shared::metrics::{At, EpisodeMetrics, EvalMetrics, Event, MetricRecord, TrainMetrics};
 use dqrm_shared::net::checkpoint;
 use dqrm_shared::net::{InputSpec, PickPlaceNet};
-use dqrm_shared::rm::shaping::counterfactuals;
+use dqrm_shared::policy::PolicySpec;
 use dqrm_shared::rm::RewardMachine;
-use dqrm_shared::seeds::train_seed;
+use dqrm_shared::seeds::explore_seed;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde_json::json;
 
 use super::agent::Agent;
 use super::buffer::{sample_even, ReplayBuffer, Transition};
-use super::config::TrainConfig;
 use super::eval::{evaluate, EvalResult};
-use super::rundir::{checkpoint_name, read_checkpoint, RunDir, CONFIG_FILE, OPTIMIZER_FILE, RM_FILE};
+use super::resume::{explore_transitions, ExploreLog, LoggedEpisode, LoopState};
 use super::step::{train_step, Batch, StepConfig};
+use crate::config::TrainConfig;
 use crate::progress::bar;
-
-/// Exploration episodes use training seeds from here on (demonstrations
-/// start at 0), so the two never share a scene.
-const EXPLORE_SEED_START: u64 = 500_000;
+use crate::rundir::{checkpoint_name, CheckpointFiles, RunDir, RunResult};
 
 /// Where a run stands; saved in every checkpoint.
 #[derive(Clone, Copy, Debug, Default)]
@@ -33,6 +30,19 @@ pub struct Progress {
     pub batch_steps: u64,
     pub episodes: u64,
     pub env_steps: u64,
+}
+
+impl Progress {
+    /// The metric record of `event`, now.
+    fn record(&self, started: Instant, event: Event) -> MetricRecord {
+        let at = At {
+            batch_step: self.batch_steps,
+            episode: self.episodes,
+            env_steps: self.env_steps,
+            wall_s: started.elapsed().as_secs_f64(),
+        };
+        MetricRecord { at, event }
+    }
 }
 
 /// What a finished run reports.
@@ -54,47 +64,56 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
     let demos = load_demos(config, env_config)?;
     let abstract_demos: Vec<_> = demos.iter().map(Episode::abstract_demo).collect();
     let rm = RewardMachine::from_demonstrations(config.task, config.gamma, &abstract_demos);
-    run.write_json(RM_FILE, &rm.to_json())?;
-    run.write_json(CONFIG_FILE, &serde_json::to_string_pretty(config)?)?;
+    run.write_rm(&rm.to_json())?;
+    run.write_config(config)?;
     eprintln!("reward machine: {} states, {} edges, makespan {:?}", rm.len(), rm.graph.edges.len(), rm.makespan());
 
     // The networks, the optimizer, and where the run stands.
     let device = select_device(&config.device)?;
     let train_device = device.clone().autodiff();
     train_device.seed(config.seed);
-    let spec = InputSpec {
+    let input = InputSpec {
         resolution: res,
         held_channel: config.held_channel(),
         rm_states: if config.variant.sees_rm_state() { rm.len() } else { 0 },
     };
-    let net_config = config.fcn(spec.channels());
+    let spec = PolicySpec::new(config.task, config.variant, input, rm, config.mask_invalid)?;
+    let net_config = config.fcn(input.channels());
     let mut net = PickPlaceNet::new(&net_config, &train_device);
     let mut optimizer = crate::train::adam::optimizer();
-    let mut progress = Progress::default();
-    if resume {
-        (net, optimizer, progress) = load_latest(run, &train_device, optimizer)?;
-        run.rewind_metrics(progress.batch_steps, progress.episodes)?;
-        eprintln!("resuming at batch step {} (episode {})", progress.batch_steps, progress.episodes);
-    }
     let mut target = (config.target_update_every > 0).then(|| net.valid());
+    let mut agent = Agent { spec, net: net.valid(), device: device.clone() };
 
     // Replay buffers: the demonstrations' transitions, and exploration.
-    let mut agent = Agent {
-        net: net.valid(),
-        spec,
-        rm,
-        scheme: config.variant,
-        mask_invalid: config.mask_invalid,
-        device: device.clone(),
-    };
     let mut demo_buffer = ReplayBuffer::new(config.demo_buffer);
     for t in demos.iter().flat_map(|d| demo_transitions(&agent, env_config, d)) {
         demo_buffer.push(t);
     }
     let mut explore_buffer = ReplayBuffer::new(config.explore_buffer);
-    let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ progress.episodes.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    let mut explore_log = ExploreLog::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    let mut progress = Progress::default();
+    if resume {
+        let r = load_latest(run, &train_device, optimizer, &net_config)?;
+        (net, optimizer, progress) = (r.net, r.optimizer, r.progress);
+        agent.net = net.valid();
+        target = target.map(|t| r.target.map_or(t, |t| t.valid()));
+        match r.loop_state {
+            Some(state) => {
+                rng = state.rng()?;
+                let replayed = state.explore_buffer(&agent, env_config, config.explore_buffer, config.counterfactual);
+                (explore_buffer, explore_log) = replayed.context("refilling the exploration buffer")?;
+            }
+            None => {
+                eprintln!("the checkpoint is from a trainer before exact resumes: the run goes on, not bit for bit");
+                rng = ChaCha8Rng::seed_from_u64(config.seed ^ progress.episodes.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+            }
+        }
+        run.rewind_metrics(progress.batch_steps, progress.episodes)?;
+        eprintln!("resuming at batch step {} (episode {})", progress.batch_steps, progress.episodes);
+    }
     let step_config = StepConfig { gamma: config.gamma, lr: config.lr, huber_delta: config.huber_delta };
-    let mut env = Env::new(env_config, train_seed(EXPLORE_SEED_START));
+    let mut env = Env::new(env_config, explore_seed(0));
     let pb = bar(config.batch_steps, "train");
     pb.set_position(progress.batch_steps);
     let mut last_eval = None;
@@ -103,23 +122,18 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
     while progress.batch_steps < config.batch_steps {
         // One exploration episode, ε-greedy, with a batch update every
         // `train_every` environment steps.
-        env.reset(train_seed(EXPLORE_SEED_START + progress.episodes));
-        let mut u = agent.rm_state(&env);
+        let seed = explore_seed(progress.episodes);
+        env.reset(seed);
+        let mut logged = LoggedEpisode { seed, actions: vec![], pushed: 0 };
+        let mut u = agent.spec.rm_state(&env);
         let (mut ep_return, mut ep_len) = (0.0f32, 0u32);
         while !env.is_done() && progress.batch_steps < config.batch_steps {
-            let obs = env.observation();
             let (action, _) = agent.explore(&env, config.epsilon, &mut rng);
-            let step = env.step(action).context("exploration proposes only in-image actions")?;
-            let features = step.features;
-            let next = agent.rm.state_of(features);
-            let reward = agent.scheme.reward(&agent.rm, u, next);
-            let transition = Transition::of_step(obs, u, action, reward, step, next);
-            if config.counterfactual {
-                for e in counterfactuals(&agent.rm, agent.scheme, features).into_iter().filter(|e| e.state != u) {
-                    explore_buffer.push(Transition { rm_state: e.state, reward: e.reward, ..transition.clone() });
-                }
-            }
-            explore_buffer.push(transition);
+            let (transitions, next) = explore_transitions(&agent, &mut env, u, action, config.counterfactual)?;
+            let reward = transitions.last().expect("the transition itself").reward;
+            logged.actions.push(action);
+            logged.pushed += transitions.len() as u64;
+            transitions.into_iter().for_each(|t| explore_buffer.push(t));
             (ep_return, ep_len, u) = (ep_return + reward, ep_len + 1, next);
             progress.env_steps += 1;
 
@@ -136,21 +150,25 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
                 let ema = loss_ema.map_or(stats.loss, |e| 0.9 * e + 0.1 * stats.loss);
                 loss_ema = Some(ema);
                 let wall = started.elapsed().as_secs_f64();
-                run.append_metrics(&json!({
-                    "batch_step": progress.batch_steps, "episode": progress.episodes, "env_steps": progress.env_steps,
-                    "wall_s": wall, "losses/td": stats.loss, "losses/mean_q": stats.mean_q,
-                    "losses/mean_target": stats.mean_target, "perf/env_steps_per_s": progress.env_steps as f64 / wall,
-                }))?;
+                let event = Event::Train(TrainMetrics {
+                    td_loss: stats.loss,
+                    mean_q: stats.mean_q,
+                    mean_target: stats.mean_target,
+                    env_steps_per_s: progress.env_steps as f64 / wall,
+                });
+                run.append_metrics(&progress.record(started, event))?;
                 pb.set_position(progress.batch_steps);
                 pb.set_message(progress_message(&progress, last_eval.as_ref(), ema, wall));
             }
         }
         progress.episodes += 1;
-        run.append_metrics(&json!({
-            "batch_step": progress.batch_steps, "episode": progress.episodes, "env_steps": progress.env_steps,
-            "wall_s": started.elapsed().as_secs_f64(), "charts/episode_return": ep_return,
-            "charts/episode_length": ep_len, "charts/episode_success": env.is_goal(),
-        }))?;
+        explore_log.record(logged, config.explore_buffer);
+        let event = Event::Episode(EpisodeMetrics {
+            episode_return: ep_return,
+            episode_length: ep_len,
+            episode_success: env.is_goal(),
+        });
+        run.append_metrics(&progress.record(started, event))?;
 
         // Evaluation on held-out seeds, and checkpoints.
         let finished = progress.batch_steps >= config.batch_steps;
@@ -158,16 +176,40 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
             last_eval = Some(eval_and_log(&agent, env_config, config, run, &progress, started)?);
         }
         if progress.episodes % config.checkpoint_every == 0 || finished {
-            save(run, config, &net, &optimizer, &agent, &progress)?;
+            let loop_state = LoopState::capture(&rng, &explore_buffer, &explore_log);
+            save(run, config, (&net, target.as_ref()), &optimizer, &agent, &progress, &loop_state)?;
         }
     }
     pb.finish_and_clear();
-    let final_eval = match last_eval {
+    let final_eval = match last_eval.or(final_eval_logged(run, &progress, config.eval_episodes)?) {
         Some(e) => e,
         None => eval_and_log(&agent, env_config, config, run, &progress, started)?,
     };
-    super::plots::write_plots(run).context("writing plots")?;
-    Ok(Summary { final_eval, progress, wall_s: started.elapsed().as_secs_f64() })
+    crate::plots::write_plots(run).context("writing plots")?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let p = &progress;
+    run.write_result(&RunResult {
+        batch_steps: p.batch_steps,
+        episodes: p.episodes,
+        env_steps: p.env_steps,
+        success_rate: final_eval.success_rate,
+        mean_return: final_eval.mean_return,
+        wall_s,
+    })?;
+    Ok(Summary { final_eval, progress, wall_s })
+}
+
+/// The evaluation already logged at `p` (a run resumed from its final
+/// checkpoint evaluates nothing again).
+fn final_eval_logged(run: &RunDir, p: &Progress, episodes: u64) -> Result<Option<EvalResult>> {
+    let records = run.read_metrics()?;
+    let at = |r: &&MetricRecord| r.at.batch_step == p.batch_steps && r.at.episode == p.episodes;
+    Ok(records.iter().filter(at).find_map(MetricRecord::eval).map(|e| EvalResult {
+        success_rate: e.success_rate,
+        mean_return: e.mean_return,
+        steps_to_goal: e.steps_to_goal,
+        episodes,
+    }))
 }
 
 fn progress_message(p: &Progress, eval: Option<&EvalResult>, loss: f32, wall: f64) -> String {
@@ -186,54 +228,76 @@ fn eval_and_log(
     let name = checkpoint_name(p.batch_steps);
     let (result, episodes) = evaluate(agent, env_config, 0..config.eval_episodes, &name);
     run.write_episodes(&format!("eval-{name}.jsonl"), &episodes)?;
-    run.append_metrics(&json!({
-        "batch_step": p.batch_steps, "episode": p.episodes, "env_steps": p.env_steps,
-        "wall_s": started.elapsed().as_secs_f64(), "charts/success_rate": result.success_rate,
-        "charts/mean_return": result.mean_return, "charts/steps_to_goal": result.steps_to_goal,
-    }))?;
+    let event = Event::Eval(EvalMetrics {
+        success_rate: result.success_rate,
+        mean_return: result.mean_return,
+        steps_to_goal: result.steps_to_goal,
+    });
+    run.append_metrics(&p.record(started, event))?;
     Ok(result)
 }
 
 fn save(
     run: &RunDir,
     config: &TrainConfig,
-    net: &PickPlaceNet,
+    (net, target): (&PickPlaceNet, Option<&PickPlaceNet>),
     optimizer: &burn::optim::ModuleOptimizer,
     agent: &Agent,
     p: &Progress,
+    loop_state: &LoopState,
 ) -> Result<()> {
-    let net_config = config.fcn(agent.spec.channels());
-    let (mut meta, weights) =
-        checkpoint::save(&net.valid(), config.task, config.variant, agent.spec, net_config, p.batch_steps, p.episodes);
-    meta.env_steps = p.env_steps;
-    meta.rm_file = Some(RM_FILE.to_string());
-    let optimizer_bytes = optimizer.to_record().into_bytes().context("encoding the optimizer state")?;
-    run.save_checkpoint(&meta, &weights, &optimizer_bytes, config)?;
+    let net_config = config.fcn(agent.spec.input.channels());
+    let (meta, weights) =
+        checkpoint::save(&net.valid(), &agent.spec, net_config, p.batch_steps, p.episodes, p.env_steps);
+    let optimizer = optimizer.to_record().into_bytes().context("encoding the optimizer state")?.to_vec();
+    let target = target.map(checkpoint::weights_bytes);
+    let files = CheckpointFiles { meta, weights, optimizer, target, loop_state: loop_state.to_json() };
+    run.save_checkpoint(&files, config)?;
     Ok(())
 }
 
-/// The latest checkpoint of `run`: weights, optimizer state and progress.
+/// A run's latest checkpoint, read back for a resume.
+struct Resumed {
+    net: PickPlaceNet,
+    optimizer: burn::optim::ModuleOptimizer,
+    progress: Progress,
+    target: Option<PickPlaceNet>,
+    loop_state: Option<LoopState>,
+}
+
+/// The latest checkpoint of `run`: weights, optimizer, progress, target
+/// network and loop state.
 fn load_latest(
     run: &RunDir,
     device: &Device,
     optimizer: burn::optim::ModuleOptimizer,
-) -> Result<(PickPlaceNet, burn::optim::ModuleOptimizer, Progress)> {
-    let Some(dir) = run.latest()? else { bail!("{} has no checkpoint to resume from", run.root.display()) };
-    let (meta, weights) = read_checkpoint(&dir)?;
-    let loaded = meta.load(&weights, device).with_context(|| format!("loading {}", dir.display()))?;
-    let opt_bytes = std::fs::read(dir.join(OPTIMIZER_FILE))
-        .with_context(|| format!("reading {}", dir.join(OPTIMIZER_FILE).display()))?;
+    net_config: &dqrm_shared::net::FcnConfig,
+) -> Result<Resumed> {
+    let Some(checkpoint) = run.latest()? else { bail!("{} has no checkpoint to resume from", run.root.display()) };
+    let dir = checkpoint.dir.display().to_string();
+    let meta = checkpoint.read_meta()?;
+    let weights = checkpoint.read_weights()?;
+    let net = meta.load(&weights, device).with_context(|| format!("loading {dir}"))?;
+    let opt_bytes = checkpoint.read_optimizer()?;
     let record = burn::optim::OptimizerRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(opt_bytes))
-        .map_err(|e| anyhow::anyhow!("corrupt optimizer state in {}: {e}", dir.display()))?;
+        .map_err(|e| anyhow::anyhow!("corrupt optimizer state in {dir}: {e}"))?;
+    let target = match checkpoint.read_target()? {
+        Some(bytes) => Some(checkpoint::load_weights(net_config, &bytes, device).context("the target network")?),
+        None => None,
+    };
+    let loop_state = match checkpoint.read_loop_state()? {
+        Some(text) => Some(LoopState::from_json(&text).with_context(|| format!("the loop state in {dir}"))?),
+        None => None,
+    };
     let progress = Progress { batch_steps: meta.batch_steps, episodes: meta.episodes, env_steps: meta.env_steps };
-    Ok((loaded, optimizer.load_record(record), progress))
+    Ok(Resumed { net, optimizer: optimizer.load_record(record), progress, target, loop_state })
 }
 
 /// The demonstrations: from files (checked to be at the training
 /// resolution and task) or from the oracle.
 fn load_demos(config: &TrainConfig, env_config: EnvConfig) -> Result<Vec<Episode>> {
     if config.demos_from.is_empty() {
-        return crate::cmd::demos::generate(env_config, config.demo_order, config.demos as u64, 0);
+        return crate::demos::generate(env_config, config.demo_order, config.demos as u64, 0);
     }
     let mut out = vec![];
     for path in &config.demos_from {
@@ -262,12 +326,12 @@ fn load_demos(config: &TrainConfig, env_config: EnvConfig) -> Result<Vec<Episode
 fn demo_transitions(agent: &Agent, env_config: EnvConfig, demo: &Episode) -> Vec<Transition> {
     let mut env = Env::new(env_config, demo.seed);
     let mut out = vec![];
-    let mut u = agent.rm_state(&env);
+    let mut u = agent.spec.rm_state(&env);
     for action in demo.actions() {
         let obs = env.observation();
         let Ok(step) = env.step(action) else { break };
-        let next = agent.rm.state_of(step.features);
-        let reward = agent.scheme.reward(&agent.rm, u, next);
+        let next = agent.spec.rm.state_of(step.features);
+        let reward = agent.spec.reward(u, next);
         out.push(Transition::of_step(obs, u, action, reward, step, next));
         u = next;
     }
@@ -276,12 +340,13 @@ fn demo_transitions(agent: &Agent, env_config: EnvConfig, demo: &Episode) -> Vec
 
 /// Encodes sampled transitions into a batch.
 fn encode_batch(agent: &Agent, sample: &[&Transition]) -> Batch {
-    let res = agent.spec.resolution;
-    let mut states = Vec::with_capacity(sample.len() * agent.spec.len());
-    let mut next_states = Vec::with_capacity(sample.len() * agent.spec.len());
+    let (spec, input) = (&agent.spec, &agent.spec.input);
+    let res = input.resolution;
+    let mut states = Vec::with_capacity(sample.len() * input.len());
+    let mut next_states = Vec::with_capacity(sample.len() * input.len());
     for t in sample {
-        states.extend(agent.input(&t.rgb, t.held, t.rm_state));
-        next_states.extend(agent.input(&t.next_rgb, t.next_held, t.next_rm_state));
+        states.extend(spec.input(&t.rgb, t.held, t.rm_state));
+        next_states.extend(spec.input(&t.next_rgb, t.next_held, t.next_rm_state));
     }
     Batch {
         states,
@@ -290,7 +355,7 @@ fn encode_batch(agent: &Agent, sample: &[&Transition]) -> Batch {
         pixels: sample.iter().map(|t| res.index(t.action.u, t.action.v)).collect(),
         rewards: sample.iter().map(|t| t.reward).collect(),
         dones: sample.iter().map(|t| t.terminal).collect(),
-        shape: [agent.spec.channels(), res.height as usize, res.width as usize],
+        shape: [input.channels(), res.height as usize, res.width as usize],
     }
 }
 

@@ -93,19 +93,26 @@ where
     });
 }
 
-/// Replaces a select's options with `(value, label)` pairs, keeping the
-/// current value when it is still offered.
-pub fn set_options(id: &str, options: &[(String, String)]) {
+/// Gives a select the `(value, label)` options (rebuilt only when they
+/// differ from the ones it has) and selects `value`.
+pub fn set_select(id: &str, options: &[(String, String)], value: &str) {
     let s = select(id);
-    let keep = s.value();
-    s.set_inner_html("");
-    for (value, label) in options {
-        if let Ok(o) = web_sys::HtmlOptionElement::new_with_text_and_value(label, value) {
-            let _ = s.append_child(&o);
+    let same = s.length() as usize == options.len()
+        && options.iter().enumerate().all(|(i, (v, label))| {
+            s.item(i as u32)
+                .and_then(|o| o.dyn_into::<web_sys::HtmlOptionElement>().ok())
+                .is_some_and(|o| o.value() == *v && o.text() == *label)
+        });
+    if !same {
+        s.set_inner_html("");
+        for (v, label) in options {
+            if let Ok(o) = web_sys::HtmlOptionElement::new_with_text_and_value(label, v) {
+                let _ = s.append_child(&o);
+            }
         }
     }
-    if options.iter().any(|(v, _)| *v == keep) {
-        s.set_value(&keep);
+    if s.value() != value {
+        s.set_value(value);
     }
 }
 

@@ -1,65 +1,112 @@
-//! Drawing the page from the app state: the 3D frame loop, the camera
-//! image, the heatmaps with their legend, the RM graph and the charts.
+//! Drawing the page from the app state, reading it only: the parts the
+//! frame loop found out of date ([`page`]), and the 3D view on every frame
+//! ([`render_scene`]).
 
-use std::cell::RefCell;
-use std::rc::Rc;
-
-use wasm_bindgen::closure::Closure;
-use wasm_bindgen::JsCast;
-
-use super::dom::{self, now_ms};
-use super::lab::{Shared, HEAT_SCALE, OBS_SCALE};
-use crate::app::App;
+use super::dom;
+use super::state::{Lab, HEAT_SCALE, OBS_SCALE};
+use crate::app::{App, Mode};
+use crate::dirty::Dirty;
 use crate::{chart, heat, rmview};
 
-/// Frames between fps readouts.
-const FPS_WINDOW: usize = 60;
-
-type FrameCallback = Closure<dyn FnMut(f64)>;
-
-/// Renders the 3D view on every animation frame, and plays the timeline.
-pub fn start_frame_loop(lab: &Shared) {
-    let f: Rc<RefCell<Option<FrameCallback>>> = Rc::default();
-    let g = f.clone();
-    let lab = lab.clone();
-    *g.borrow_mut() = Some(Closure::new(move |_t: f64| {
-        frame(&lab);
-        if let Some(cb) = f.borrow().as_ref() {
-            let _ = dom::window().request_animation_frame(cb.as_ref().unchecked_ref());
+/// Redraws the parts of the page in `dirty`.
+pub fn page(app: &App, dirty: Dirty) {
+    if dirty.has(Dirty::STATE) {
+        readouts(app);
+    }
+    if dirty.has(Dirty::STATE | Dirty::HEAT) {
+        draw_obs(app);
+        draw_heat(app);
+    }
+    if dirty.has(Dirty::STATE | Dirty::DEMOS) {
+        draw_rm(app);
+    }
+    if dirty.has(Dirty::DEMOS) {
+        dom::set_html("demo-list", &app.catalog.demo_items());
+    }
+    if dirty.has(Dirty::LISTS) {
+        lists(app);
+    }
+    if dirty.has(Dirty::CHARTS) {
+        charts(app);
+    }
+    if dirty.has(Dirty::READOUT | Dirty::HEAT) {
+        if let Some(text) = app.readout() {
+            dom::set_text("heat-readout", &text);
         }
-    }));
-    let first = g.borrow();
-    if let Some(cb) = first.as_ref() {
-        let _ = dom::window().request_animation_frame(cb.as_ref().unchecked_ref());
     }
 }
 
-fn frame(lab: &Shared) {
-    let now = now_ms();
-    super::controls::advance(lab, now);
-    render_scene(lab, now);
-    let n = lab.frames.get() + 1;
-    lab.frames.set(n);
-    let mut times = lab.frame_times.borrow_mut();
-    times.push(now);
-    if times.len() > FPS_WINDOW {
-        let fps = FPS_WINDOW as f64 * 1000.0 / (now - times[0]).max(1e-3);
-        times.clear();
-        dom::set_attr("scene", "data-fps", &format!("{fps:.1}"));
+/// Every readout of the state: the scene's controls, the step, the hash,
+/// the goal, the mode, the upload button, the training command, the link.
+fn readouts(app: &App) {
+    let tl = &app.timeline;
+    let config = tl.config();
+    dom::select("task").set_value(config.task.name());
+    dom::input("seed").set_value(&tl.seed().to_string());
+    dom::set_text("step-count", &tl.cursor().to_string());
+    dom::set_text("step-total", &tl.len().to_string());
+    let slider = dom::input("timeline");
+    slider.set_max(&tl.len().to_string());
+    slider.set_value(&tl.cursor().to_string());
+    dom::set_text("state-hash", &tl.state_hash());
+    let env = tl.env();
+    let goal = env.is_goal();
+    dom::set_attr("goal", "data-goal", if goal { "1" } else { "0" });
+    let goal_text = if goal {
+        "goal reached"
+    } else if env.is_done() {
+        "episode over"
+    } else {
+        "not at the goal"
+    };
+    dom::set_text("goal", goal_text);
+    let spec = config.task.spec();
+    dom::set_text("features", &format!("abstract state: {}", env.features().describe(spec.propositions)));
+    dom::set_text("step-info", &step_text(app));
+    let live = app.is_live();
+    dom::set_attr("status", "data-mode", if live { "live" } else { "replay" });
+    if let Mode::Replay { file, index, .. } = &app.mode {
+        dom::set_attr("status", "data-replay", &format!("{file}#{index}"));
     }
-    if n == 1 || n.is_multiple_of(30) {
-        dom::set_attr("scene", "data-frames", &n.to_string());
-    }
-    if n == 2 {
-        // The first frames are on screen: the page is interactive.
-        let body = dom::document().body().expect("a body");
-        let _ = body.set_attribute("data-ready", "1");
-        let _ = body.set_attribute("data-ready-ms", &format!("{now:.0}"));
-    }
+    dom::set_text(
+        "mode-hint",
+        if live {
+            "Click a block on the camera image to pick it, click a spot to place it."
+        } else {
+            "Replaying a recorded episode: use the timeline, or 'live scene' to act."
+        },
+    );
+    dom::set_disabled("upload", app.upload().is_none());
+    dom::set_text(
+        "train-cmd",
+        &format!("trainer train --task {} --variant dqrm --demos-from demos --seed 0", config.task.name()),
+    );
+    dom::input("share-url").set_value(&share_link(app));
 }
 
-/// Draws the 3D view now.
-pub fn render_scene(lab: &Shared, now: f64) {
+/// A link to the page that reopens the current state.
+pub fn share_link(app: &App) -> String {
+    let loc = dom::window().location();
+    let page = format!("{}{}", loc.origin().unwrap_or_default(), loc.pathname().unwrap_or_default());
+    format!("{page}#{}", app.share().to_fragment())
+}
+
+/// What the server lists, the connection line and the upload's status.
+fn lists(app: &App) {
+    let c = &app.catalog;
+    dom::set_text("status", &c.status());
+    dom::set_select("run", &c.run_options(), &c.run);
+    dom::set_select("checkpoint", &c.checkpoint_options(), &c.checkpoint);
+    dom::set_select("episode-file", &c.episode_file_options(), &c.episode_file);
+    let index = c.episode_index.map(|i| i.to_string()).unwrap_or_default();
+    dom::set_select("episode-index", &c.episode_options(), &index);
+    let (text, id) = c.upload_status();
+    dom::set_text("upload-status", &text);
+    dom::set_attr("upload-status", "data-id", &id);
+}
+
+/// Draws the 3D view now (the camera following the tool tip when asked).
+pub fn render_scene(lab: &Lab, now: f64) {
     let mut gpu = lab.gpu.borrow_mut();
     let Some(gpu) = gpu.as_mut() else { return };
     let canvas = dom::canvas("scene");
@@ -69,20 +116,21 @@ pub fn render_scene(lab: &Shared, now: f64) {
         canvas.set_height(h);
         gpu.resize(w, h);
     }
-    let mut app = lab.app.borrow_mut();
-    if app.camera.follow {
-        app.camera.target = app.tool_tip(now).into();
+    let app = lab.app.borrow();
+    let mut camera = app.camera;
+    if camera.follow {
+        camera.target = app.tool_tip(now).into();
     }
     let (w, h) = gpu.size();
-    let view_proj = app.camera.view_proj(w as f32 / h as f32);
-    let eye = app.camera.eye();
+    let view_proj = camera.view_proj(w as f32 / h as f32);
+    let eye = camera.eye();
     if let Err(e) = gpu.render(&app.boxes(now), &view_proj, [eye.x, eye.y, eye.z]) {
         dom::show_error(&e);
     }
 }
 
 /// A line about the step before the cursor.
-pub fn step_text(app: &App) -> String {
+fn step_text(app: &App) -> String {
     let tl = &app.timeline;
     let k = tl.cursor();
     if k == 0 {
@@ -104,8 +152,7 @@ pub fn step_text(app: &App) -> String {
 }
 
 /// The camera image, with the greedy action marked once heatmaps are in.
-pub fn draw_obs(lab: &Shared) {
-    let app = lab.app.borrow();
+fn draw_obs(app: &App) {
     let frame = app.timeline.env().frame();
     let res = frame.resolution;
     let canvas = dom::canvas("obs");
@@ -137,20 +184,15 @@ fn mark(canvas: &web_sys::HtmlCanvasElement, u: u32, v: u32, scale: u32, label: 
     }
 }
 
-/// Shows `text` instead of heatmaps.
-pub fn heat_message(text: &str) {
-    dom::set_text("heat-readout", text);
-    for id in ["pick-heat", "place-heat"] {
-        dom::set_attr(id, "data-state", "none");
-    }
-}
-
 /// Both heatmaps over the camera image on one shared colour scale, the
 /// argmax of each marked, the legend with the range.
-pub fn draw_heat(lab: &Shared) {
-    let app = lab.app.borrow();
+fn draw_heat(app: &App) {
     let Some(h) = app.current_heat() else {
-        let state = if app.policy.is_some() { "loading" } else { "none" };
+        // Without heatmaps: why not, or that they are coming.
+        if let Some(note) = &app.heat_note {
+            dom::set_text("heat-readout", note);
+        }
+        let state = if app.policy.is_some() && app.heat_note.is_none() { "loading" } else { "none" };
         for id in ["pick-heat", "place-heat"] {
             dom::set_attr(id, "data-state", state);
         }
@@ -173,6 +215,7 @@ pub fn draw_heat(lab: &Shared) {
         let _ = canvas.set_attribute("data-scale", &HEAT_SCALE.to_string());
         let _ = canvas.set_attribute("data-state", "ready");
     }
+    dom::set_attr("pick-heat", "data-roundtrip-ms", &format!("{:.1}", h.roundtrip_ms));
     let legend = dom::canvas("legend");
     let _ = dom::put_rgba(&legend, &heat::legend(256), 256, 1);
     dom::set_text(
@@ -182,8 +225,7 @@ pub fn draw_heat(lab: &Shared) {
 }
 
 /// The RM graph with the current state.
-pub fn draw_rm(lab: &Shared) {
-    let app = lab.app.borrow();
+fn draw_rm(app: &App) {
     match app.rm_view() {
         Some((rm, u, caption)) => {
             dom::set_html("rm-graph", &rmview::rm_svg(&rm, Some(u)));
@@ -203,10 +245,16 @@ pub fn draw_rm(lab: &Shared) {
 }
 
 /// The training curves of the selected run.
-pub fn draw_charts(lab: &Shared) {
+fn charts(app: &App) {
+    if app.catalog.run.is_empty() {
+        dom::set_html("chart-success", "");
+        dom::set_html("chart-loss", "");
+        return;
+    }
+    let curves = &app.catalog.curves;
     dom::set_html(
         "chart-success",
-        &chart::line_chart("greedy success rate vs batch steps", &lab.success.borrow(), Some((0.0, 1.0))),
+        &chart::line_chart("greedy success rate vs batch steps", &curves.success, Some((0.0, 1.0))),
     );
-    dom::set_html("chart-loss", &chart::line_chart("TD loss vs batch steps", &lab.loss.borrow(), None));
+    dom::set_html("chart-loss", &chart::line_chart("TD loss vs batch steps", &curves.loss, None));
 }

@@ -1,27 +1,28 @@
-//! Everything that touches the browser: start-up, the DOM, the wgpu view,
-//! the server and the inference worker. Builds for wasm32 only.
+//! Everything that touches the browser: start-up and the DOM handlers, the
+//! frame loop and what it draws, the wgpu view, the server and the
+//! inference worker. Builds for wasm32 only.
+//!
+//! Imports run one way (no cycles):
+//!
+//! ```text
+//! start ─┬─> controls ──────────────┐
+//!        ├─> server ──> io ─────────┤
+//!        ├─> export ─┬─> draw ──────┼─> state ──> gpu, infer ──> worker
+//!        └─> frame ──┘              │
+//!                                   └─> dom (every module's helpers)
+//! ```
 
 mod controls;
 pub mod dom;
 mod draw;
 mod export;
+mod frame;
 pub mod gpu;
 mod infer;
 mod io;
-mod lab;
 mod server;
+mod start;
+mod state;
 pub mod worker;
 
-/// The page's entry point: errors and panics go to the page's error banner
-/// (and the console), never to a blank canvas.
-pub fn start_app() {
-    std::panic::set_hook(Box::new(|info| {
-        console_error_panic_hook::hook(info);
-        dom::show_error(&format!("The lab hit a bug and stopped; reload the page. ({info})"));
-    }));
-    wasm_bindgen_futures::spawn_local(async {
-        if let Err(e) = lab::start().await {
-            dom::show_error(&e);
-        }
-    });
-}
+pub use start::start_app;

@@ -1,22 +1,14 @@
-//! Direct convolution and ×2 bilinear upsampling on channels-last (NHWC)
-//! `f32` slices, with their gradients: the CPU kernels behind
-//! [`super::nhwc`].
-//!
-//! The network's layers have few channels (8 to 64 at the CPU preset), where
-//! an im2col + GEMM convolution spends most of its time building and copying
-//! the column matrix. Here each output pixel keeps its output channels in
-//! registers and walks the taps and input channels directly. The weights
-//! come in burn's layout, `[cout, cin, k, k]`, and are repacked per call so
-//! that each block of output channels reads its own contiguously.
-//! The hot loops are plain Rust that the compiler vectorises; [`pulp`] runs
-//! them with the CPU's widest instructions (AVX2+FMA or AVX-512 on x86-64),
-//! and with rayon (feature `parallel`) rows and images run on every core.
-//! Every sum has a fixed order, so results do not depend on the thread count.
-//! The 3×3 stride-1 layers with enough channels and pixels go through
-//! Winograd's F(4×4, 3×3) instead (`kernels/winograd.rs`), which reuses the same
-//! multiply–add core.
+//! Direct convolution on channels-last (NHWC) `f32` slices, with its input
+//! and weight gradients and the ReLU's: each output pixel keeps its output
+//! channels in registers (a tile of [`crate::simd::launch`]) and walks the
+//! taps and input channels directly, the weights repacked per call from
+//! burn's `[cout, cin, k, k]` so that each block of output channels reads
+//! its own contiguously. The 3×3 stride-1 layers with enough channels and
+//! pixels go through the Winograd form instead (`winograd/mod.rs`).
 
-mod winograd;
+use crate::simd::{block, launch, madd, rows_madd, Kernel};
+use crate::threads::{for_each_chunk, map_indices, map_pairs, zeroed};
+use crate::winograd;
 
 /// One square convolution over NHWC data: kernel `k` with padding `k / 2`
 /// and stride `stride`; `h × w` is the input size.
@@ -48,11 +40,11 @@ impl ConvShape {
         self.k % 2 == 1 && (self.stride == 1 || self.k == 1) && self.stride >= 1
     }
 
-    fn input_len(&self) -> usize {
+    pub(crate) fn input_len(&self) -> usize {
         self.batch * self.h * self.w * self.cin
     }
 
-    fn output_len(&self) -> usize {
+    pub(crate) fn output_len(&self) -> usize {
         let (oh, ow) = self.out_hw();
         self.batch * oh * ow * self.cout
     }
@@ -281,7 +273,7 @@ fn sum_in_order(parts: Vec<Vec<f32>>, len: usize) -> Vec<f32> {
 /// The weights `w(co, ci, tap)` of convolution `s` as `[cout / CB, k, k,
 /// cin, CB]` (`CB` = [`block`]): each block of output channels' weights
 /// contiguous, in the order the kernels read them.
-fn pack_blocks(s: &ConvShape, w: impl Fn(usize, usize, usize) -> f32 + Sync + Send) -> Vec<f32> {
+pub(crate) fn pack_blocks(s: &ConvShape, w: impl Fn(usize, usize, usize) -> f32 + Sync + Send) -> Vec<f32> {
     let (cb, taps) = (block(s), s.k * s.k);
     let mut out = zeroed(taps * s.cin * s.cout);
     for_each_chunk(&mut out, taps * s.cin * cb, |j, block| {
@@ -297,7 +289,7 @@ fn pack_blocks(s: &ConvShape, w: impl Fn(usize, usize, usize) -> f32 + Sync + Se
 }
 
 /// The inverse of [`pack_blocks`].
-fn unpack_blocks(packed: &[f32], s: &ConvShape) -> Vec<f32> {
+pub(crate) fn unpack_blocks(packed: &[f32], s: &ConvShape) -> Vec<f32> {
     let (cb, taps) = (block(s), s.k * s.k);
     let mut out = zeroed(packed.len());
     for_each_chunk(&mut out, s.cin * taps, |co, filter| {
@@ -317,30 +309,7 @@ fn unpack_blocks(packed: &[f32], s: &ConvShape) -> Vec<f32> {
 pub fn relu_grad(grad: &[f32], out: &[f32]) -> Vec<f32> {
     assert_eq!(grad.len(), out.len(), "relu_grad");
     let mask = |(g, o): (&f32, &f32)| if *o > 0.0 { *g } else { 0.0 };
-    #[cfg(feature = "parallel")]
-    {
-        use rayon::prelude::*;
-        grad.par_iter().zip(out).map(mask).collect()
-    }
-    #[cfg(not(feature = "parallel"))]
-    grad.iter().zip(out).map(mask).collect()
-}
-
-/// Bilinear ×2 upsampling with half-pixel centres (PyTorch's
-/// `align_corners=False`, burn's `interpolate`): `[b, h, w, c]` →
-/// `[b, 2h, 2w, c]`.
-pub fn upsample2(x: &[f32], [b, h, w, c]: [usize; 4]) -> Vec<f32> {
-    assert_eq!(x.len(), b * h * w * c, "input of upsample2");
-    let wide = upsample_axis(x, b * h, w, c);
-    upsample_axis(&wide, b, h, 2 * w * c)
-}
-
-/// The gradient of [`upsample2`] with respect to its input, given the
-/// output's gradient (`[b, 2h, 2w, c]`) and the input's shape.
-pub fn upsample2_grad(grad: &[f32], [b, h, w, c]: [usize; 4]) -> Vec<f32> {
-    assert_eq!(grad.len(), b * 4 * h * w * c, "output gradient of upsample2");
-    let tall = upsample_axis_grad(grad, b, h, 2 * w * c);
-    upsample_axis_grad(&tall, b * h, w, c)
+    map_pairs(grad, out, mask)
 }
 
 /// Input channels up to which [`ConvRow`] takes a row of taps at once
@@ -351,25 +320,6 @@ const FEW_CHANNELS: usize = 16;
 
 /// Images' weight gradients are summed in this many groups.
 const WEIGHT_CHUNKS: usize = 8;
-
-/// Output channels handled together: the widest block that divides `cout`,
-/// up to 32 with AVX-512 and 16 otherwise. With [`launch`]'s 8 pixels, 32
-/// channels are 16 AVX-512 registers of accumulators: measured best (1.1–1.5×
-/// the throughput of 16 channels on 32- to 256-channel 3×3 layers, where
-/// 64 channels × 4 pixels and 32 × 12 were no better and 16 × 16 worse).
-fn block(s: &ConvShape) -> usize {
-    let widest = if has_avx512() { 32 } else { 16 };
-    [32, 16, 8, 4, 2].into_iter().find(|&b| b <= widest && s.cout.is_multiple_of(b)).unwrap_or(1)
-}
-
-#[inline(always)]
-fn madd<const FMA: bool>(a: f32, b: f32, acc: f32) -> f32 {
-    if FMA {
-        a.mul_add(b, acc)
-    } else {
-        acc + a * b
-    }
-}
 
 /// One output row of [`conv2d`], `CB` output channels at a time.
 struct ConvRow<'a> {
@@ -432,27 +382,6 @@ impl ConvRow<'_> {
         }
         for (q, a) in acc.iter().enumerate() {
             self.out[(ox + q) * cout + j * CB..][..CB].copy_from_slice(a);
-        }
-    }
-}
-
-/// `acc[q] += Σ_i xs[q][i] · w[i]` over the `n` inputs, `w` holding a
-/// `CB`-wide row per input.
-#[inline(always)]
-fn rows_madd<const CB: usize, const Q: usize, const FMA: bool>(
-    acc: &mut [[f32; CB]; Q],
-    w: &[f32],
-    xs: [&[f32]; Q],
-    n: usize,
-) {
-    for i in 0..n {
-        let mut wv = [0.0f32; CB];
-        wv.copy_from_slice(&w[i * CB..][..CB]);
-        for q in 0..Q {
-            let xv = xs[q][i];
-            for c in 0..CB {
-                acc[q][c] = madd::<FMA>(xv, wv[c], acc[q][c]);
-            }
         }
     }
 }
@@ -525,252 +454,10 @@ fn weight_grad_pixels<const CB: usize, const Q: usize, const FMA: bool>(
     }
 }
 
-/// Bilinear ×2 along the middle axis of `[outer, n, inner]`.
-fn upsample_axis(x: &[f32], outer: usize, n: usize, inner: usize) -> Vec<f32> {
-    assert_eq!(x.len(), outer * n * inner, "upsample_axis");
-    let mut out = zeroed(2 * x.len());
-    if out.is_empty() {
-        return out;
-    }
-    for_each_chunk(&mut out, 2 * n * inner, |o, dst| {
-        let src = &x[o * n * inner..][..n * inner];
-        for i in 0..n {
-            let (prev, next) = (i.saturating_sub(1), (i + 1).min(n - 1));
-            let (at, before, after) =
-                (&src[i * inner..][..inner], &src[prev * inner..][..inner], &src[next * inner..][..inner]);
-            let (even, odd) = dst[2 * i * inner..][..2 * inner].split_at_mut(inner);
-            for e in 0..inner {
-                even[e] = 0.75 * at[e] + 0.25 * before[e];
-                odd[e] = 0.75 * at[e] + 0.25 * after[e];
-            }
-        }
-    });
-    out
-}
-
-/// The adjoint of [`upsample_axis`]: `[outer, 2n, inner]` → `[outer, n, inner]`.
-fn upsample_axis_grad(g: &[f32], outer: usize, n: usize, inner: usize) -> Vec<f32> {
-    assert_eq!(g.len(), outer * 2 * n * inner, "upsample_axis_grad");
-    let mut out = zeroed(g.len() / 2);
-    if out.is_empty() {
-        return out;
-    }
-    for_each_chunk(&mut out, n * inner, |o, dst| {
-        let src = &g[o * 2 * n * inner..][..2 * n * inner];
-        for i in 0..n {
-            let (prev, next) = (i.saturating_sub(1), (i + 1).min(n - 1));
-            let (even, odd) = src[2 * i * inner..][..2 * inner].split_at(inner);
-            for e in 0..inner {
-                dst[i * inner + e] += 0.75 * (even[e] + odd[e]);
-                dst[prev * inner + e] += 0.25 * even[e];
-                dst[next * inner + e] += 0.25 * odd[e];
-            }
-        }
-    });
-    out
-}
-
-/// A kernel generic over its block of output channels (`CB`), the output
-/// pixels it computes together (`Q`), and whether it may fuse
-/// multiply–adds.
-trait Kernel {
-    fn run<const CB: usize, const Q: usize, const FMA: bool>(self);
-}
-
-/// Runs `kernel` for `cout` output channels, compiled for the widest SIMD
-/// instructions this CPU has: pulp calls [`pulp::WithSimd::with_simd`]
-/// inside a function with those target features, and everything below it
-/// is `#[inline(always)]` so the compiler vectorises it for them. The
-/// `CB × Q` accumulators are meant to stay in registers.
-#[inline(always)]
-fn launch(kernel: impl Kernel, s: &ConvShape) {
-    let arch = pulp::Arch::new();
-    match (block(s), has_fma()) {
-        (32, true) => arch.dispatch(Simd::<_, 32, 8, true>(kernel)),
-        (32, false) => arch.dispatch(Simd::<_, 32, 8, false>(kernel)),
-        (16, true) => arch.dispatch(Simd::<_, 16, 8, true>(kernel)),
-        (16, false) => arch.dispatch(Simd::<_, 16, 8, false>(kernel)),
-        (8, true) => arch.dispatch(Simd::<_, 8, 8, true>(kernel)),
-        (8, false) => arch.dispatch(Simd::<_, 8, 8, false>(kernel)),
-        (4, true) => arch.dispatch(Simd::<_, 4, 8, true>(kernel)),
-        (4, false) => arch.dispatch(Simd::<_, 4, 8, false>(kernel)),
-        (2, true) => arch.dispatch(Simd::<_, 2, 8, true>(kernel)),
-        (2, false) => arch.dispatch(Simd::<_, 2, 8, false>(kernel)),
-        (_, true) => arch.dispatch(Simd::<_, 1, 8, true>(kernel)),
-        (_, false) => arch.dispatch(Simd::<_, 1, 8, false>(kernel)),
-    }
-}
-
-struct Simd<K, const CB: usize, const Q: usize, const FMA: bool>(K);
-
-impl<K: Kernel, const CB: usize, const Q: usize, const FMA: bool> pulp::WithSimd for Simd<K, CB, Q, FMA> {
-    type Output = ();
-
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        self.0.run::<CB, Q, FMA>()
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-fn has_fma() -> bool {
-    // pulp dispatches to AVX2+FMA (x86-64-v3) or wider when the CPU has it.
-    pulp::x86::V3::try_new().is_some()
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-fn has_fma() -> bool {
-    cfg!(target_arch = "aarch64")
-}
-
-#[cfg(target_arch = "x86_64")]
-fn has_avx512() -> bool {
-    pulp::x86::V4::try_new().is_some()
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-fn has_avx512() -> bool {
-    false
-}
-
-/// `n` zeros, written on every core with the `parallel` feature: a fresh
-/// output buffer is otherwise one core's memset while the others wait.
-fn zeroed(n: usize) -> Vec<f32> {
-    #[cfg(feature = "parallel")]
-    {
-        use rayon::prelude::*;
-        let mut v = Vec::with_capacity(n);
-        v.par_extend(rayon::iter::repeat_n(0.0, n).with_min_len(1 << 14));
-        v
-    }
-    #[cfg(not(feature = "parallel"))]
-    vec![0.0; n]
-}
-
-/// `f(i, chunk)` for each `len`-long chunk of `out`, on every core with
-/// the `parallel` feature.
-fn for_each_chunk(out: &mut [f32], len: usize, f: impl Fn(usize, &mut [f32]) + Sync + Send) {
-    #[cfg(feature = "parallel")]
-    {
-        use rayon::prelude::*;
-        out.par_chunks_mut(len).enumerate().for_each(|(i, c)| f(i, c));
-    }
-    #[cfg(not(feature = "parallel"))]
-    out.chunks_mut(len).enumerate().for_each(|(i, c)| f(i, c));
-}
-
-/// [`for_each_chunk`] with state that `init` makes (scratch buffers): the
-/// chunks go in a few runs per core, one state for each run, passed to `f`
-/// by reference. Which chunks share a state does not change the result.
-fn for_each_chunk_with<S>(
-    out: &mut [f32],
-    len: usize,
-    init: impl Fn() -> S + Sync + Send,
-    f: impl Fn(&mut S, usize, &mut [f32]) + Sync + Send,
-) {
-    #[cfg(feature = "parallel")]
-    let runs = 4 * rayon::current_num_threads();
-    #[cfg(not(feature = "parallel"))]
-    let runs = 1;
-    let per_run = out.len().div_ceil(len).div_ceil(runs).max(1);
-    for_each_chunk(out, per_run * len, |run, chunks| {
-        let mut state = init();
-        for (i, c) in chunks.chunks_mut(len).enumerate() {
-            f(&mut state, run * per_run + i, c);
-        }
-    });
-}
-
-/// `(0..n).map(f)`, in order, on every core with the `parallel` feature.
-fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
-    #[cfg(feature = "parallel")]
-    {
-        use rayon::prelude::*;
-        (0..n).into_par_iter().map(f).collect()
-    }
-    #[cfg(not(feature = "parallel"))]
-    (0..n).map(f).collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    pub(super) fn noise(n: usize, seed: usize) -> Vec<f32> {
-        (0..n).map(|i| (((i + seed) * 2654435761) % 1997) as f32 / 1997.0 - 0.5).collect()
-    }
-
-    /// The definition, one multiply–add at a time.
-    pub(super) fn naive_conv(x: &[f32], w: &[f32], bias: &[f32], s: ConvShape) -> Vec<f32> {
-        let (oh, ow) = s.out_hw();
-        let mut out = vec![0.0; s.output_len()];
-        for b in 0..s.batch {
-            for oy in 0..oh {
-                for ox in 0..ow {
-                    for co in 0..s.cout {
-                        let mut acc = bias[co] as f64;
-                        for ky in 0..s.k {
-                            for kx in 0..s.k {
-                                let iy = (oy * s.stride + ky) as isize - s.pad() as isize;
-                                let ix = (ox * s.stride + kx) as isize - s.pad() as isize;
-                                if iy < 0 || ix < 0 || iy >= s.h as isize || ix >= s.w as isize {
-                                    continue;
-                                }
-                                for ci in 0..s.cin {
-                                    let xi = ((b * s.h + iy as usize) * s.w + ix as usize) * s.cin + ci;
-                                    let wi = ((co * s.cin + ci) * s.k + ky) * s.k + kx;
-                                    acc += x[xi] as f64 * w[wi] as f64;
-                                }
-                            }
-                        }
-                        out[((b * oh + oy) * ow + ox) * s.cout + co] = acc as f32;
-                    }
-                }
-            }
-        }
-        out
-    }
-
-    /// The gradients by their definition: every multiply–add of the
-    /// convolution sends `g · w` back to its input and `g · x` to its weight.
-    pub(super) fn naive_grads(x: &[f32], w: &[f32], g: &[f32], s: ConvShape) -> (Vec<f32>, Vec<f32>) {
-        let (oh, ow) = s.out_hw();
-        let (mut gx, mut gw) = (vec![0.0f64; x.len()], vec![0.0f64; w.len()]);
-        for b in 0..s.batch {
-            for oy in 0..oh {
-                for ox in 0..ow {
-                    for (ky, kx) in (0..s.k).flat_map(|ky| (0..s.k).map(move |kx| (ky, kx))) {
-                        let iy = (oy * s.stride + ky) as isize - s.pad() as isize;
-                        let ix = (ox * s.stride + kx) as isize - s.pad() as isize;
-                        if iy < 0 || ix < 0 || iy >= s.h as isize || ix >= s.w as isize {
-                            continue;
-                        }
-                        for ci in 0..s.cin {
-                            for co in 0..s.cout {
-                                let xi = ((b * s.h + iy as usize) * s.w + ix as usize) * s.cin + ci;
-                                let wi = ((co * s.cin + ci) * s.k + ky) * s.k + kx;
-                                let gv = g[((b * oh + oy) * ow + ox) * s.cout + co] as f64;
-                                gx[xi] += gv * w[wi] as f64;
-                                gw[wi] += gv * x[xi] as f64;
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        (gx.into_iter().map(|v| v as f32).collect(), gw.into_iter().map(|v| v as f32).collect())
-    }
-
-    fn dot(a: &[f32], b: &[f32]) -> f64 {
-        a.iter().zip(b).map(|(x, y)| *x as f64 * *y as f64).sum()
-    }
-
-    pub(super) fn assert_close(got: &[f32], want: &[f32], what: &str) {
-        assert_eq!(got.len(), want.len(), "{what}: length");
-        for (i, (g, w)) in got.iter().zip(want).enumerate() {
-            assert!((g - w).abs() <= 1e-4 * (1.0 + w.abs()), "{what}[{i}]: {g} vs {w}");
-        }
-    }
+    use crate::testutil::{assert_close, naive_conv, naive_grads, noise};
 
     /// Every channel block (32 … 1), both strides, borders everywhere, and
     /// rows of taps taken whole (`w: 20`: pixels 8..16 of a row).
@@ -817,30 +504,6 @@ mod tests {
             assert_close(&gb, &want_gb, &format!("grad b {s:?}"));
         }
     }
-
-    #[test]
-    fn upsample_doubles_with_half_pixel_centres() {
-        // One row 0, 4, 8 → 0, 1, 3, 5, 7, 8 (ends clamp), two rows alike.
-        let x = [0.0, 4.0, 8.0, 0.0, 4.0, 8.0];
-        let up = upsample2(&x, [1, 2, 3, 1]);
-        let row = [0.0, 1.0, 3.0, 5.0, 7.0, 8.0];
-        assert_eq!(up, [row, row, row, row].concat());
-    }
-
-    #[test]
-    fn upsample_gradient_is_the_adjoint() {
-        let shape = [2, 3, 4, 5];
-        let n: usize = shape.iter().product();
-        let g = noise(4 * n, 7);
-        let gx = upsample2_grad(&g, shape);
-        for i in 0..n {
-            let mut e = vec![0.0; n];
-            e[i] = 1.0;
-            let want = dot(&upsample2(&e, shape), &g) as f32;
-            assert!((gx[i] - want).abs() < 1e-5, "[{i}]: {} vs {want}", gx[i]);
-        }
-    }
-
     #[test]
     fn weight_gradient_sums_do_not_depend_on_the_batch_split() {
         // 17 images: uneven chunks; the result must equal the sum of the

@@ -17,9 +17,11 @@
 
 mod grad;
 
-pub(super) use grad::{applies as grad_applies, grad_weight3x3};
+pub(crate) use grad::{applies as grad_applies, grad_weight3x3};
 
-use super::{block, for_each_chunk, for_each_chunk_with, launch, rows_madd, zeroed, ConvShape, Epilogue, Kernel};
+use crate::conv::{ConvShape, Epilogue};
+use crate::simd::{block, launch, rows_madd, vectorized, Kernel, Pass};
+use crate::threads::{for_each_chunk, for_each_chunk_with, zeroed};
 
 /// Output pixels per tile side, and the input tile's side.
 const M: usize = 4;
@@ -30,7 +32,7 @@ const E: usize = T * T;
 const L: usize = 16;
 /// Input and output channels from which a 3×3 convolution goes through
 /// Winograd; narrower layers have too little work per transform.
-const MIN_CHANNELS: usize = 16;
+const FORWARD_MIN_CHANNELS: usize = 16;
 /// Tiles (over the batch) from which it does: below, the weights'
 /// transform on every call outweighs the products saved (with every layer
 /// of 16 channels or more on Winograd, the CPU preset's batch-1 forward took
@@ -46,13 +48,13 @@ const BLOCK_TILES: usize = 32;
 const GROUP_BYTES: usize = 16 << 20;
 
 /// Whether [`conv3x3`] computes `s`.
-pub(super) fn applies(s: &ConvShape) -> bool {
+pub(crate) fn applies(s: &ConvShape) -> bool {
     let tiles = s.batch * s.h.div_ceil(M) * s.w.div_ceil(M);
-    s.k == 3 && s.stride == 1 && s.cin >= MIN_CHANNELS && s.cout >= MIN_CHANNELS && tiles >= MIN_TILES
+    s.k == 3 && s.stride == 1 && s.cin >= FORWARD_MIN_CHANNELS && s.cout >= FORWARD_MIN_CHANNELS && tiles >= MIN_TILES
 }
 
 /// The convolution `s` (see [`applies`]) of `x` by `packed`, the weights in
-/// [`super::pack_blocks`]' layout, plus `bias`, then the `epilogue`.
+/// [`crate::conv::pack_blocks`]' layout, plus `bias`, then the `epilogue`.
 ///
 /// A narrow layer (transformed weights of at most
 /// [`SHARED_WEIGHT_BYTES`]) runs each tile row on one core from start to
@@ -60,7 +62,7 @@ pub(super) fn applies(s: &ConvShape) -> bool {
 /// in that core's cache. A wide layer has few pixels and many weights: its
 /// tiles are transformed once for all, and the cores share out the blocks
 /// of output channels, each transforming just its block's weights.
-pub(super) fn conv3x3(x: &[f32], packed: &[f32], bias: &[f32], s: ConvShape, epilogue: Epilogue) -> Vec<f32> {
+pub(crate) fn conv3x3(x: &[f32], packed: &[f32], bias: &[f32], s: ConvShape, epilogue: Epilogue) -> Vec<f32> {
     assert!(s.k == 3 && s.stride == 1, "not a 3×3 stride-1 convolution: {s:?}");
     if E * s.cin * s.cout * std::mem::size_of::<f32>() <= SHARED_WEIGHT_BYTES {
         narrow(x, packed, bias, s, epilogue)
@@ -211,29 +213,8 @@ fn at(m: [f32; T]) -> [f32; M] {
     [m[0] + sum + sum2, diff + diff2 * 2.0, sum + sum2 * 4.0, diff + diff2 * 8.0 + m[5]]
 }
 
-/// A pass over data that [`vectorized`] compiles for the CPU's widest
-/// SIMD instructions (see [`super::launch`]).
-trait Pass {
-    fn run(self);
-}
-
-fn vectorized(pass: impl Pass) {
-    pulp::Arch::new().dispatch(Vectorized(pass));
-}
-
-struct Vectorized<P>(P);
-
-impl<P: Pass> pulp::WithSimd for Vectorized<P> {
-    type Output = ();
-
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        self.0.run()
-    }
-}
-
 /// `U = G g Gᵀ` of block `j` of output channels, from
-/// [`super::pack_blocks`]' `[cout / CB, 3, 3, cin, CB]` to `u`, `[36, cin,
+/// [`crate::conv::pack_blocks`]' `[cout / CB, 3, 3, cin, CB]` to `u`, `[36, cin,
 /// CB]`, as [`TileProducts`] reads it.
 fn transform_block(packed: &[f32], s: &ConvShape, j: usize, u: &mut [f32]) {
     let cb = block(s);
@@ -519,9 +500,9 @@ impl OutputTiles<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::pack_blocks;
-    use super::super::tests::{assert_close, naive_conv, noise};
     use super::*;
+    use crate::conv::pack_blocks;
+    use crate::testutil::{assert_close, naive_conv, noise};
 
     #[test]
     fn matches_the_definition_at_every_edge_and_group_size() {

@@ -35,7 +35,7 @@ pub struct TrainConfig {
     #[serde(default)]
     pub demos_from: Vec<PathBuf>,
     /// Block order of the oracle's demonstrations (the paper: fixed).
-    #[arg(long, default_value = "fixed", value_parser = crate::cmd::parse_order)]
+    #[arg(long, default_value = "fixed", value_parser = parse_order)]
     pub demo_order: OracleOrder,
     /// Network preset: cpu (base 8, 1 block, 64×32) or paper (ResNet43_8s, 320×160).
     #[arg(long, default_value = "cpu")]
@@ -115,6 +115,20 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
+    /// Every field at its command-line default, for `task`: what a
+    /// `config.json` written before a field existed means by its absence.
+    pub fn defaults(task: TaskKind) -> Self {
+        #[derive(clap::Parser)]
+        struct Defaults {
+            #[command(flatten)]
+            config: TrainConfig,
+        }
+        let task = task.to_string();
+        <Defaults as clap::Parser>::try_parse_from(["trainer", "--task", task.as_str()])
+            .expect("every field of TrainConfig should have a default but the task")
+            .config
+    }
+
     pub fn resolution(&self) -> Resolution {
         self.resolution.unwrap_or(self.preset.resolution())
     }
@@ -152,5 +166,14 @@ impl TrainConfig {
             "the network needs a resolution divisible by 8",
         )?;
         Ok(())
+    }
+}
+
+/// `--order fixed|arbitrary`.
+pub fn parse_order(s: &str) -> Result<OracleOrder, String> {
+    match s {
+        "fixed" => Ok(OracleOrder::Fixed),
+        "arbitrary" => Ok(OracleOrder::Arbitrary),
+        _ => Err(format!("unknown order {s:?}; use fixed or arbitrary")),
     }
 }

@@ -3,13 +3,15 @@
 //! gradient `dY` gives `dZ = A dY Aᵀ`, then `dU = Σ_tiles dZ ⊙ V` (36
 //! products of `cin × tiles` by `tiles × cout`) and `dg = Gᵀ dU G`.
 
-use super::super::{block, for_each_chunk, launch, unpack_blocks, zeroed, ConvShape, Kernel};
-use super::{transform_rows, vectorized, Pass, E, GROUP_BYTES, L, M, T};
+use super::{transform_rows, E, GROUP_BYTES, L, M, T};
+use crate::conv::{unpack_blocks, ConvShape};
+use crate::simd::{block, launch, madd, vectorized, Kernel, Pass};
+use crate::threads::{for_each_chunk, zeroed};
 
 /// The gradient of the convolution `s` (see [`super::applies`]) with
 /// respect to its weights (`[cout, cin, 3, 3]`), given its input `x` and its
 /// output's gradient `grad`.
-pub(in super::super) fn grad_weight3x3(x: &[f32], grad: &[f32], s: ConvShape) -> Vec<f32> {
+pub(crate) fn grad_weight3x3(x: &[f32], grad: &[f32], s: ConvShape) -> Vec<f32> {
     grad_weight_in_groups(x, grad, s, GROUP_BYTES)
 }
 
@@ -22,13 +24,13 @@ pub(in super::super) fn grad_weight3x3(x: &[f32], grad: &[f32], s: ConvShape) ->
 /// at 128 and 256 channels it ran 1.3–1.9× faster, and at 512 channels
 /// (38 MB of transformed gradient) 1.2–1.4× slower (scratch harness,
 /// interleaved runs, min of 5).
-const MIN_CHANNELS: usize = 64;
+const GRAD_MIN_CHANNELS: usize = 64;
 const MAX_BYTES: usize = 10 << 20;
 
 /// Whether [`grad_weight3x3`] computes the weight gradient of `s`.
-pub(in super::super) fn applies(s: &ConvShape) -> bool {
+pub(crate) fn applies(s: &ConvShape) -> bool {
     let bytes = E * s.cin * s.cout * std::mem::size_of::<f32>();
-    super::applies(s) && s.cin >= MIN_CHANNELS && s.cout >= MIN_CHANNELS && bytes <= MAX_BYTES
+    super::applies(s) && s.cin >= GRAD_MIN_CHANNELS && s.cout >= GRAD_MIN_CHANNELS && bytes <= MAX_BYTES
 }
 
 fn grad_weight_in_groups(x: &[f32], grad: &[f32], s: ConvShape, group_bytes: usize) -> Vec<f32> {
@@ -206,7 +208,7 @@ impl WeightProducts<'_> {
             for q in 0..Q {
                 let xv = x[q];
                 for c in 0..CB {
-                    acc[q][c] = super::super::madd::<FMA>(xv, g[c], acc[q][c]);
+                    acc[q][c] = madd::<FMA>(xv, g[c], acc[q][c]);
                 }
             }
         }
@@ -217,7 +219,7 @@ impl WeightProducts<'_> {
 }
 
 /// `dg = Gᵀ dU G` of block `j` of output channels: `du` is `[36, blocks,
-/// cin, CB]`, `g` [`super::super::pack_blocks`]' `[3, 3, cin, CB]` of the
+/// cin, CB]`, `g` [`crate::conv::pack_blocks`]' `[3, 3, cin, CB]` of the
 /// block.
 struct FilterGrad<'a> {
     du: &'a [f32],
@@ -263,8 +265,8 @@ impl Kernel for FilterGrad<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::super::tests::{assert_close, naive_grads, noise};
     use super::*;
+    use crate::testutil::{assert_close, naive_grads, noise};
 
     #[test]
     fn weight_gradient_matches_the_definition() {

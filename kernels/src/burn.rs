@@ -1,9 +1,10 @@
 //! The network's convolutions and upsampling on channels-last tensors, as a
-//! burn backend extension: on the Flex CPU backend (natively and in the
-//! browser) they run the direct kernels of [`super::kernels`], and on burn's
-//! autodiff over Flex (feature `train`) with their hand-written gradients.
-//! Other devices (a GPU) keep burn's own `conv2d` and `interpolate`; see
-//! [`runs_on`].
+//! burn backend extension (feature `burn`): on the Flex CPU backend
+//! (natively and in the browser) they run this crate's kernels, and on
+//! burn's autodiff over Flex (feature `train`) with their hand-written
+//! gradients. Other devices (a GPU) keep burn's own `conv2d` and
+//! `interpolate`; see [`runs_on`]. The model (`dqrm_shared::net`) reaches
+//! this module as `net::nhwc`.
 
 use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
@@ -11,7 +12,7 @@ use burn::backend::{backend_extension, Backend, Dispatch, DispatchDevice, Flex};
 use burn::nn::conv::Conv2d;
 use burn::prelude::*;
 
-use super::kernels::{self, ConvShape};
+use crate::{ConvShape, Epilogue};
 
 /// The extension: channels-last convolution (weights in burn's `[cout, cin,
 /// k, k]`) and bilinear ×2 upsampling.
@@ -112,8 +113,8 @@ fn flex_conv(
     let s = conv_shape(x, weight, stride);
     let (oh, ow) = s.out_hw();
     let residual = residual.map(values);
-    let epilogue = kernels::Epilogue { residual: residual.as_deref(), relu };
-    tensor(kernels::conv2d(&values(x), &values(weight), &values(bias), s, epilogue), [s.batch, oh, ow, s.cout])
+    let epilogue = Epilogue { residual: residual.as_deref(), relu };
+    tensor(crate::conv2d(&values(x), &values(weight), &values(bias), s, epilogue), [s.batch, oh, ow, s.cout])
 }
 
 impl NhwcBackend for Flex {
@@ -134,7 +135,7 @@ impl NhwcBackend for Flex {
 
     fn upsample2_nhwc(x: FlexTensor) -> FlexTensor {
         let [b, h, w, c] = dims4(&x);
-        tensor(kernels::upsample2(&values(&x), [b, h, w, c]), [b, 2 * h, 2 * w, c])
+        tensor(crate::upsample2(&values(&x), [b, h, w, c]), [b, 2 * h, 2 * w, c])
     }
 }
 
@@ -150,7 +151,7 @@ mod autodiff {
     use burn::backend::tensor::FloatTensor;
     use burn::backend::Flex;
 
-    use super::{conv_shape, dims4, kernels, tensor, values, NhwcBackend};
+    use super::{conv_shape, dims4, tensor, values, NhwcBackend};
 
     fn tensor1(values: Vec<f32>) -> FlexTensor {
         let n = values.len();
@@ -197,16 +198,16 @@ mod autodiff {
     ) {
         let s = conv_shape(&x, &weight, stride);
         let grad = match relu_out {
-            Some(out) => tensor(kernels::relu_grad(&values(&grad), &values(&out)), dims4(&out)),
+            Some(out) => tensor(crate::relu_grad(&values(&grad), &values(&out)), dims4(&out)),
             None => grad,
         };
         let g = values(&grad);
         if let Some(node) = node_x {
-            let gx = kernels::conv2d_grad_input(&g, &values(&weight), s);
+            let gx = crate::conv2d_grad_input(&g, &values(&weight), s);
             grads.register::<Flex>(node, tensor(gx, [s.batch, s.h, s.w, s.cin]));
         }
         if node_w.is_some() || node_b.is_some() {
-            let (gw, gb) = kernels::conv2d_grad_weight(&values(&x), &g, s);
+            let (gw, gb) = crate::conv2d_grad_weight(&values(&x), &g, s);
             if let Some(node) = node_w {
                 grads.register::<Flex>(node, tensor(gw, [s.cout, s.cin, s.k, s.k]));
             }
@@ -231,7 +232,7 @@ mod autodiff {
             let [node_x] = ops.parents;
             let grad = grads.consume::<Flex>(&ops.node);
             if let Some(node) = node_x {
-                let gx = kernels::upsample2_grad(&values(&grad), ops.state);
+                let gx = crate::upsample2_grad(&values(&grad), ops.state);
                 grads.register::<Flex>(node.id, tensor(gx, ops.state));
             }
         }

@@ -1,0 +1,96 @@
+//! `config.json`: a run's [`TrainConfig`] with a `format` and a `version`.
+//! Version 1 files (written before either field existed) still read: a
+//! field a file lacks takes its command-line default, which is what the
+//! trainer that wrote it did before the field existed.
+
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+use serde_json::Value;
+
+use crate::config::TrainConfig;
+use crate::files::write_atomic;
+
+/// The `format` field of every run config.
+pub const CONFIG_FORMAT: &str = "dqrm-run-config";
+/// The current version; readers accept every version up to it.
+pub const CONFIG_VERSION: u32 = 2;
+
+#[derive(Serialize)]
+struct ConfigFile<'a> {
+    format: &'static str,
+    version: u32,
+    #[serde(flatten)]
+    config: &'a TrainConfig,
+}
+
+/// The file's text.
+pub fn to_json(config: &TrainConfig) -> String {
+    let file = ConfigFile { format: CONFIG_FORMAT, version: CONFIG_VERSION, config };
+    serde_json::to_string_pretty(&file).expect("a run config should always serialise")
+}
+
+/// Parses a config file of any version up to today's.
+pub fn from_json(text: &str) -> Result<TrainConfig> {
+    let mut value: Value = serde_json::from_str(text).context("not JSON")?;
+    let Some(fields) = value.as_object_mut() else { bail!("not a JSON object") };
+    match fields.remove("format") {
+        None => {}
+        Some(Value::String(f)) if f == CONFIG_FORMAT => {}
+        Some(other) => bail!("format {other} is not {CONFIG_FORMAT:?}"),
+    }
+    let version = match fields.remove("version") {
+        None => 1,
+        Some(v) => v.as_u64().filter(|&v| v >= 1).context("version is not a positive integer")?,
+    };
+    if version > u64::from(CONFIG_VERSION) {
+        bail!("config version {version} is newer than this trainer reads ({CONFIG_VERSION}); update DQRM Lab");
+    }
+    let task = fields.get("task").cloned().context("no task")?;
+    let task = serde_json::from_value(task).context("unknown task")?;
+    let Value::Object(mut merged) = serde_json::to_value(TrainConfig::defaults(task))? else {
+        unreachable!("a config serialises to an object")
+    };
+    merged.extend(std::mem::take(fields));
+    serde_json::from_value(Value::Object(merged)).context("not a valid run config")
+}
+
+pub fn read(path: &Path) -> Result<TrainConfig> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    from_json(&text).with_context(|| format!("{} is not a valid run config", path.display()))
+}
+
+pub fn write(path: &Path, config: &TrainConfig) -> Result<()> {
+    write_atomic(path, to_json(config).as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dqrm_shared::task::TaskKind;
+
+    #[test]
+    fn a_config_round_trips_and_older_ones_take_the_defaults() {
+        let mut config = TrainConfig::defaults(TaskKind::Kitting);
+        config.seed = 7;
+        config.skips = Some(false);
+        let text = to_json(&config);
+        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 2"));
+        assert_eq!(from_json(&text).expect("today's file"), config);
+        // Version 1, before `skips` existed.
+        let v1 = r#"{"task": "stack", "variant": "dqn_rs", "seed": 3, "lr": 0.001}"#;
+        let read = from_json(v1).expect("a version 1 file");
+        assert_eq!((read.seed, read.lr, read.skips), (3, 0.001, None));
+        assert_eq!(read.batch_size, TrainConfig::defaults(TaskKind::Stack).batch_size);
+    }
+
+    #[test]
+    fn foreign_newer_or_unknown_configs_are_clear_errors() {
+        let err = |text: &str| format!("{:#}", from_json(text).expect_err("refused"));
+        assert!(err(r#"{"format":"other","task":"stack"}"#).contains("is not \"dqrm-run-config\""));
+        assert!(err(r#"{"version":3,"task":"stack"}"#).contains("newer than this trainer"));
+        assert!(err(r#"{"task":"stack","warp_drive":true}"#).contains("warp_drive"));
+        assert!(err(r#"{"seed":1}"#).contains("no task"));
+    }
+}

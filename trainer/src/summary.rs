@@ -1,0 +1,168 @@
+//! Learning curves over seeds: per group of runs (a variant, and a sweep's
+//! other axes), the mean greedy success against batch steps with a 95%
+//! confidence band (Student's t over seeds), and the first batch step each
+//! seed reached a level. `summary.json` holds it compactly and holds only
+//! what training determines (no wall clock), so the same sweep run anywhere
+//! gives the same file.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+/// The `format` field of every summary.
+pub const SUMMARY_FORMAT: &str = "dqrm-summary";
+pub const SUMMARY_VERSION: u32 = 1;
+
+/// One run's success curve.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunCurve {
+    pub name: String,
+    /// What groups it (e.g. "stack DQRM" or "kitting DQRM demos=10").
+    pub group: String,
+    pub seed: u64,
+    /// `(batch step, success rate)` of each evaluation.
+    pub points: Vec<(u64, f64)>,
+}
+
+/// The mean over seeds at one batch step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    pub batch_step: u64,
+    pub mean: f64,
+    /// The 95% confidence band of the mean (equal to it with one seed).
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// One group's curve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Group {
+    pub label: String,
+    pub runs: Vec<String>,
+    pub seeds: Vec<u64>,
+    pub curve: Vec<Point>,
+    /// Per run (in `runs`' order): the first evaluated batch step at or
+    /// above `level`, `None` if never.
+    pub first_at_level: Vec<Option<u64>>,
+    /// Mean of the runs' last evaluations.
+    pub final_mean: f64,
+}
+
+/// `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub format: String,
+    pub version: u32,
+    pub level: f64,
+    pub groups: Vec<Group>,
+}
+
+/// Groups `runs` by their group label (sorted) and summarises each.
+pub fn summarise(runs: &[RunCurve], level: f64) -> Summary {
+    let mut by_group: BTreeMap<&str, Vec<&RunCurve>> = BTreeMap::new();
+    for r in runs {
+        by_group.entry(&r.group).or_default().push(r);
+    }
+    let groups = by_group.into_iter().map(|(label, runs)| group(label, &runs, level)).collect();
+    Summary { format: SUMMARY_FORMAT.into(), version: SUMMARY_VERSION, level, groups }
+}
+
+fn group(label: &str, runs: &[&RunCurve], level: f64) -> Group {
+    let mut steps: Vec<u64> = runs.iter().flat_map(|r| r.points.iter().map(|p| p.0)).collect();
+    steps.sort_unstable();
+    steps.dedup();
+    let curve = steps
+        .into_iter()
+        .map(|x| {
+            let values: Vec<f64> = runs.iter().map(|r| value_at(&r.points, x)).collect();
+            let (mean, half) = mean_and_half_width(&values);
+            Point { batch_step: x, mean, lo: (mean - half).max(0.0), hi: (mean + half).min(1.0) }
+        })
+        .collect();
+    let finals: Vec<f64> = runs.iter().map(|r| r.points.last().map_or(0.0, |p| p.1)).collect();
+    Group {
+        label: label.to_string(),
+        runs: runs.iter().map(|r| r.name.clone()).collect(),
+        seeds: runs.iter().map(|r| r.seed).collect(),
+        curve,
+        first_at_level: runs.iter().map(|r| r.points.iter().find(|p| p.1 >= level).map(|p| p.0)).collect(),
+        final_mean: finals.iter().sum::<f64>() / finals.len().max(1) as f64,
+    }
+}
+
+/// A run's success at batch step `x`: its latest evaluation at or before
+/// `x` (0 before the first), the value a reader of the run would have seen.
+pub fn value_at(points: &[(u64, f64)], x: u64) -> f64 {
+    points.iter().take_while(|p| p.0 <= x).last().map_or(0.0, |p| p.1)
+}
+
+/// The mean and the half width of its 95% confidence interval,
+/// `t(0.975, n−1)·s/√n` (0 for one value).
+pub fn mean_and_half_width(values: &[f64]) -> (f64, f64) {
+    let n = values.len();
+    if n == 0 {
+        return (0.0, 0.0);
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    if n == 1 {
+        return (mean, 0.0);
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    (mean, t_975(n - 1) * (var / n as f64).sqrt())
+}
+
+/// Student's t quantile at 0.975 for `dof` degrees of freedom.
+fn t_975(dof: usize) -> f64 {
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+    ];
+    T.get(dof.wrapping_sub(1)).copied().unwrap_or(1.960)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_reads_as_its_latest_evaluation_so_far() {
+        let points = [(10, 0.2), (20, 0.6), (30, 1.0)];
+        assert_eq!(value_at(&points, 5), 0.0);
+        assert_eq!(value_at(&points, 10), 0.2);
+        assert_eq!(value_at(&points, 25), 0.6);
+        assert_eq!(value_at(&points, 99), 1.0);
+    }
+
+    #[test]
+    fn the_band_is_students_t_over_seeds() {
+        // Mean 0.5, s = 0.1, n = 4: 3.182 · 0.1 / 2.
+        let (mean, half) = mean_and_half_width(&[0.4, 0.5, 0.6, 0.5 + 0.0]);
+        assert!((mean - 0.5).abs() < 1e-12);
+        let s = (0.02f64 / 3.0).sqrt();
+        assert!((half - 3.182 * s / 2.0).abs() < 1e-12, "{half}");
+        assert_eq!(mean_and_half_width(&[0.7]), (0.7, 0.0));
+    }
+
+    #[test]
+    fn runs_group_by_label_with_first_steps_per_seed() {
+        let run = |name: &str, group: &str, seed, points: Vec<(u64, f64)>| RunCurve {
+            name: name.into(),
+            group: group.into(),
+            seed,
+            points,
+        };
+        let runs = [
+            run("a", "stack DQRM", 0, vec![(10, 0.5), (20, 1.0)]),
+            run("b", "stack DQRM", 1, vec![(10, 0.95), (20, 0.9)]),
+            run("c", "stack DQN", 0, vec![(10, 0.0), (20, 0.1)]),
+        ];
+        let s = summarise(&runs, 0.9);
+        let labels: Vec<&str> = s.groups.iter().map(|g| g.label.as_str()).collect();
+        assert_eq!(labels, ["stack DQN", "stack DQRM"]);
+        let dqrm = &s.groups[1];
+        assert_eq!(dqrm.first_at_level, [Some(20), Some(10)]);
+        assert_eq!(dqrm.curve.iter().map(|p| p.mean).collect::<Vec<_>>(), [0.725, 0.95]);
+        assert!(dqrm.curve[0].lo < 0.725 && dqrm.curve[0].hi <= 1.0);
+        assert_eq!(s.groups[0].first_at_level, [None]);
+    }
+}
