@@ -2,7 +2,8 @@
 # The second command of the README, and what CI runs: every test.
 # Formatting, clippy with warnings as errors (native and wasm), the web app's
 # build, its tests in headless Chromium, and the whole workspace's tests
-# (unit, integration and end-to-end, the browser one included).
+# (unit, integration and end-to-end, the browser one included), then a
+# sweep through a one-node Slurm cluster started for it.
 source "$(dirname "$0")/common.sh"
 cd "$(dirname "$0")/.."
 
@@ -31,7 +32,8 @@ CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner CHROMEDRIVER
 unset RUSTC_WORKSPACE_WRAPPER CLIPPY_ARGS
 log "cargo test"
 cargo test --workspace -q 2>&1 | tee target/test.log
-cat target/wasm-test.log >> target/test.log
+bash scripts/test-slurm.sh
+cat target/wasm-test.log target/slurm-test.log >> target/test.log
 passed=$(grep -Eo '[0-9]+ passed' target/test.log | awk '{s+=$1} END {print s+0}')
 failed=$(grep -Eo '[0-9]+ failed' target/test.log | awk '{s+=$1} END {print s+0}')
 log "all checks passed in $(( $(date +%s) - t0 )) s"

@@ -1,6 +1,8 @@
 //! The simulated world: rapier rigid bodies for the table, the blocks and the
 //! kitting container, a kinematic UR5 with a suction cup, and the pick and
-//! place primitives at world points.
+//! place primitives at world points. (Just over 400 lines: the primitives,
+//! the settling and the snapshot share the private rapier sets and the
+//! hold, so they stay in one file.)
 //!
 //! A held block is taken out of the simulation (disabled) and rides with the
 //! tool; the tool parks behind the workspace between primitives, so the

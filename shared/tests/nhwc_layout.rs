@@ -1,10 +1,10 @@
-//! The channels-last CPU path (`Layout::Nhwc`, the direct kernels) computes
+//! The channels-last CPU path (`ChannelOrder::Nhwc`, the direct kernels) computes
 //! the same network as burn's own `conv2d` and `interpolate`
-//! (`Layout::Nchw`, the path a GPU takes): the same Q values, and with the
+//! (`ChannelOrder::Nchw`, the path a GPU takes): the same Q values, and with the
 //! `train` feature the same gradients for every weight.
 
 use burn::prelude::*;
-use dqrm_shared::net::fcn::Layout;
+use dqrm_shared::net::fcn::ChannelOrder;
 use dqrm_shared::net::{nhwc, NetPreset};
 
 fn input(n: usize, c: usize, h: usize, w: usize, device: &Device) -> Tensor<4> {
@@ -34,8 +34,8 @@ fn both_layouts_give_the_same_q_values() {
         // Make the zero-initialised output layer non-zero, so Q varies.
         let net = net.map(&mut Shake);
         let x = input(3, channels, 32, 64, &device);
-        let nhwc = net.forward_in(x.clone(), Layout::Nhwc);
-        let nchw = net.forward_in(x, Layout::Nchw);
+        let nhwc = net.forward_in(x.clone(), ChannelOrder::Nhwc);
+        let nchw = net.forward_in(x, ChannelOrder::Nchw);
         assert_eq!(nhwc.dims(), [3, 32, 64]);
         let (a, b) = (vec(nhwc), vec(nchw));
         assert!(b.iter().any(|v| (v - b[0]).abs() > 1e-3), "Q should vary over pixels");
@@ -62,14 +62,14 @@ fn both_layouts_give_the_same_gradients() {
             self.1.push(vec(g));
         }
     }
-    let grads_of = |layout: Layout| {
+    let grads_of = |layout: ChannelOrder| {
         let loss = (net.forward_in(x.clone(), layout) * weights.clone()).sum();
         let grads = loss.backward();
         let mut visitor = Grads(&grads, vec![]);
         net.visit(&mut visitor);
         visitor.1
     };
-    let (a, b) = (grads_of(Layout::Nhwc), grads_of(Layout::Nchw));
+    let (a, b) = (grads_of(ChannelOrder::Nhwc), grads_of(ChannelOrder::Nchw));
     assert_eq!(a.len(), b.len());
     for (i, (ga, gb)) in a.into_iter().zip(b).enumerate() {
         assert_close(ga, gb, 1e-3, &format!("parameter {i}"));

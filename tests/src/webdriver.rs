@@ -1,4 +1,6 @@
-//! A small W3C WebDriver client for the browser tests: it starts Debian's
+//! A small W3C WebDriver client for the browser tests (over 400 lines on
+//! purpose: the one place that speaks the protocol, each command a short
+//! method): it starts Debian's
 //! `chromedriver`, which starts a headless Chromium, and speaks the W3C
 //! protocol to it over HTTP with `ureq`. Only what the tests need: navigate,
 //! find elements, run scripts, wait on conditions, click (also at a point of

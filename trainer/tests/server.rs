@@ -3,6 +3,10 @@
 //! port, spoken to over real HTTP (and raw TCP where a client would tidy the
 //! request up). One tiny training run, made once, is shared by the tests
 //! that read runs; the SIGKILL test makes its own.
+//!
+//! Over 400 lines on purpose: one test binary whose tests share one trained
+//! run (made once, `trained()`) and one set of HTTP helpers; its sections
+//! (reads, demonstrations, a crash) are marked below.
 
 use std::collections::BTreeSet;
 use std::io::{BufRead, BufReader, Read, Write};

@@ -57,7 +57,7 @@ impl Block {
 
     /// `x`: `[batch, cin, h, w]` (`layout` NCHW) or `[batch, h, w, cin]`
     /// (NHWC).
-    fn forward(&self, x: Tensor<4>, layout: Layout) -> Tensor<4> {
+    fn forward(&self, x: Tensor<4>, layout: ChannelOrder) -> Tensor<4> {
         let y = layout.conv(&self.c1, x.clone(), None, true);
         let y = layout.conv(&self.c2, y, None, true);
         let skip = match &self.shortcut {
@@ -71,7 +71,7 @@ impl Block {
 /// Where the channels are. The network computes the same function either
 /// way; [`Fcn::forward`] picks by device.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Layout {
+pub enum ChannelOrder {
     /// `[batch, channels, h, w]` through burn's `conv2d` and `interpolate`
     /// (any device, e.g. a GPU).
     Nchw,
@@ -80,7 +80,7 @@ pub enum Layout {
     Nhwc,
 }
 
-impl Layout {
+impl ChannelOrder {
     /// `conv`, plus `residual`, then a ReLU if `relu` (one pass on the CPU
     /// path).
     fn conv(self, conv: &Conv2d, x: Tensor<4>, residual: Option<Tensor<4>>, relu: bool) -> Tensor<4> {
@@ -226,18 +226,18 @@ impl FcnConfig {
 
 impl Fcn {
     /// `x`: `[batch, in_channels, H, W]` → Q values `[batch, H, W]`. On the
-    /// CPU (Flex) the layers run channels-last ([`Layout::Nhwc`]), elsewhere
+    /// CPU (Flex) the layers run channels-last ([`ChannelOrder::Nhwc`]), elsewhere
     /// channels-first.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<3> {
-        let layout = if nhwc::runs_on(&x.device()) { Layout::Nhwc } else { Layout::Nchw };
+        let layout = if nhwc::runs_on(&x.device()) { ChannelOrder::Nhwc } else { ChannelOrder::Nchw };
         self.forward_in(x, layout)
     }
 
     /// [`Self::forward`] in the given layout (tests compare the two).
-    pub fn forward_in(&self, x: Tensor<4>, layout: Layout) -> Tensor<3> {
+    pub fn forward_in(&self, x: Tensor<4>, layout: ChannelOrder) -> Tensor<3> {
         let x = match layout {
-            Layout::Nchw => x,
-            Layout::Nhwc => x.permute([0, 2, 3, 1]),
+            ChannelOrder::Nchw => x,
+            ChannelOrder::Nhwc => x.permute([0, 2, 3, 1]),
         };
         let mut x = layout.conv(&self.stem, x, None, true);
         // The encoder's output at full, 1/2 and 1/4 resolution, for the skips.
@@ -264,8 +264,8 @@ impl Fcn {
         // One output channel: both layouts flatten to `[batch, H, W]`.
         let [batch, d1, d2, d3] = x.dims();
         let (h, w) = match layout {
-            Layout::Nchw => (d2, d3),
-            Layout::Nhwc => (d1, d2),
+            ChannelOrder::Nchw => (d2, d3),
+            ChannelOrder::Nhwc => (d1, d2),
         };
         x.reshape([batch, h, w])
     }

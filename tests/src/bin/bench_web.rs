@@ -52,9 +52,12 @@ fn main() -> Result<()> {
     browser.select_value("#run", RUN)?;
     let (mut forward, mut roundtrip) = (vec![], vec![]);
     for seed in 0..STATES {
-        let js = "const s = document.getElementById('seed'); s.value = arguments[0]; \
+        // The page redraws on its next frame: mark the old heatmaps stale so
+        // the wait sees this state's. Seeds far from the page's first one.
+        let js = "document.getElementById('pick-heat').dataset.state = 'stale'; \
+                  const s = document.getElementById('seed'); s.value = arguments[0]; \
                   document.getElementById('seed-go').click();";
-        browser.execute(js, &[json!(seed.to_string())])?;
+        browser.execute(js, &[json!((900_000 + seed).to_string())])?;
         browser.wait_until("return document.getElementById('pick-heat').dataset.state === 'ready'", PATIENCE)?;
         forward.push(attr(&browser, "pick-heat", "data-ms")?);
         roundtrip.push(attr(&browser, "pick-heat", "data-roundtrip-ms")?);

@@ -9,4 +9,3 @@ pub mod eval;
 pub mod resume;
 pub mod run;
 pub mod step;
-pub mod warm;

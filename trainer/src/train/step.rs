@@ -7,7 +7,7 @@ use burn::prelude::*;
 use dqrm_shared::env::Primitive;
 use dqrm_shared::net::PickPlaceNet;
 
-use super::warm::warm;
+use dqrm_kernels::warm;
 
 /// A batch, already encoded: inputs are `[B, C, H, W]` row-major floats.
 pub struct Batch {

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# The sweep on a real Slurm cluster: a one-node cluster on this machine
+# (scripts/slurm-cluster.sh), the Slurm test of trainer/tests/slurm.rs
+# against it, and the daemons stopped however the test ends. A step of
+# scripts/test.sh.
+source "$(dirname "$0")/common.sh"
+source "$(dirname "$0")/slurm-cluster.sh"
+cd "$(dirname "$0")/.."
+trap slurm_stop EXIT
+log "starting a one-node Slurm cluster"
+slurm_start
+log "the sweep through Slurm (sbatch, a requeue, the same summary as a local run)"
+cargo test -q -p dqrm-trainer --test slurm -- --ignored --nocapture 2>&1 | tee target/slurm-test.log
