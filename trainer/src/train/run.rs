@@ -97,7 +97,9 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
         let r = load_latest(run, &train_device, optimizer, &net_config)?;
         (net, optimizer, progress) = (r.net, r.optimizer, r.progress);
         agent.net = net.valid();
-        target = target.map(|t| r.target.map_or(t, |t| t.valid()));
+        // A checkpoint without target weights (an older trainer) starts the
+        // target network from the loaded one, as resumes did before.
+        target = target.map(|_| r.target.map_or_else(|| net.valid(), |t| t.valid()));
         match r.loop_state {
             Some(state) => {
                 rng = state.rng()?;
