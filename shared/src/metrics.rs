@@ -131,8 +131,9 @@ struct Wire {
     env_steps: u64,
     #[serde(default)]
     wall_s: f64,
-    #[serde(rename = "losses/td", default, skip_serializing_if = "Option::is_none")]
-    td_loss: Option<f32>,
+    /// `Some(None)`: written as `null` (serde_json's NaN, a diverged loss).
+    #[serde(rename = "losses/td", default, deserialize_with = "present", skip_serializing_if = "Option::is_none")]
+    td_loss: Option<Option<f32>>,
     #[serde(rename = "losses/mean_q", default, skip_serializing_if = "Option::is_none")]
     mean_q: Option<f32>,
     #[serde(rename = "losses/mean_target", default, skip_serializing_if = "Option::is_none")]
@@ -158,6 +159,11 @@ fn first_version() -> u32 {
     1
 }
 
+/// A key that is there, even as `null`.
+fn present<'de, D: serde::Deserializer<'de>, T: Deserialize<'de>>(d: D) -> Result<Option<Option<T>>, D::Error> {
+    Ok(Some(Option::deserialize(d)?))
+}
+
 impl TryFrom<Wire> for MetricRecord {
     type Error = String;
 
@@ -176,7 +182,7 @@ impl TryFrom<Wire> for MetricRecord {
         let missing = |key: &str| format!("a {kind:?} record without {key}");
         let event = match kind {
             Kind::Train => Event::Train(TrainMetrics {
-                td_loss: w.td_loss.ok_or_else(|| missing("losses/td"))?,
+                td_loss: w.td_loss.ok_or_else(|| missing("losses/td"))?.unwrap_or(f32::NAN),
                 mean_q: w.mean_q.unwrap_or(0.0),
                 mean_target: w.mean_target.unwrap_or(0.0),
                 env_steps_per_s: w.env_steps_per_s.unwrap_or(0.0),
@@ -221,7 +227,7 @@ impl From<MetricRecord> for Wire {
         match r.event {
             Event::Train(t) => {
                 w.kind = Some(Kind::Train);
-                (w.td_loss, w.mean_q, w.mean_target) = (Some(t.td_loss), Some(t.mean_q), Some(t.mean_target));
+                (w.td_loss, w.mean_q, w.mean_target) = (Some(Some(t.td_loss)), Some(t.mean_q), Some(t.mean_target));
                 w.env_steps_per_s = Some(t.env_steps_per_s);
             }
             Event::Episode(e) => {
@@ -264,6 +270,13 @@ mod tests {
         let newer = r#"{"version":9,"kind":"eval","batch_step":1,"episode":1,"charts/success_rate":1.0}"#;
         assert!(MetricRecord::from_json_line(newer).is_err_and(|e| e.0.contains("newer")));
         assert!(MetricRecord::from_json_line(r#"{"batch_step":1,"episode":1}"#).is_err());
+        // A diverged loss (NaN) is written as null and still reads.
+        let nan = TrainMetrics { td_loss: f32::NAN, mean_q: 0.0, mean_target: 0.0, env_steps_per_s: 1.0 };
+        let line = MetricRecord { at, event: Event::Train(nan) }.to_json_line();
+        let read = MetricRecord::from_json_line(&line).expect("a NaN loss reads");
+        assert!(read.train().is_some_and(|t| t.td_loss.is_nan()), "{line}");
+        let v1 = r#"{"batch_step":2,"episode":0,"losses/td":null}"#;
+        assert!(MetricRecord::from_json_line(v1).is_ok_and(|r| r.train().is_some()));
     }
 
     #[test]

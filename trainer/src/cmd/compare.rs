@@ -71,7 +71,10 @@ fn load(paths: &[PathBuf]) -> Result<Vec<RunCurve>> {
     let mut out = vec![];
     for path in paths {
         if rundir::is_run(path) {
-            out.push(curve(&RunDir::open(path)?, "")?);
+            // A sweep's cell on its own still groups by its sweep's axes.
+            let sweep = path.parent().and_then(|p| SweepDir::open(p).ok());
+            let run = RunDir::open(path)?;
+            out.push(curve(&run, &axes_label(sweep.as_ref(), &run))?);
             continue;
         }
         if !path.is_dir() {
@@ -80,20 +83,24 @@ fn load(paths: &[PathBuf]) -> Result<Vec<RunCurve>> {
         let sweep = SweepDir::open(path).ok();
         for listed in rundir::list(path)? {
             let (run, _) = listed.run.map_err(anyhow::Error::msg).with_context(|| format!("run {}", listed.name))?;
-            let axes = sweep.as_ref().and_then(|s| s.sweep.cells.iter().find(|c| c.name == listed.name));
-            let extra: Vec<String> = axes
-                .map(|c| {
-                    let other = c.axes.iter().filter(|(k, _)| !matches!(k.as_str(), "task" | "variant" | "seed"));
-                    other.map(|(k, v)| format!("{k}={}", v.as_str().map_or(v.to_string(), str::to_string))).collect()
-                })
-                .unwrap_or_default();
-            out.push(curve(&run, &extra.join(" "))?);
+            out.push(curve(&run, &axes_label(sweep.as_ref(), &run))?);
         }
     }
     if out.is_empty() {
         bail!("no run folders (with config.json) in {paths:?}");
     }
     Ok(out)
+}
+
+/// A sweep cell's axes other than task, variant and seed (`demos=10`), or
+/// nothing for a run outside a sweep.
+fn axes_label(sweep: Option<&SweepDir>, run: &RunDir) -> String {
+    let name = run.root.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let Some(cell) = sweep.and_then(|s| s.sweep.cells.iter().find(|c| c.name == name)) else { return String::new() };
+    let other = cell.axes.iter().filter(|(k, _)| !matches!(k.as_str(), "task" | "variant" | "seed"));
+    let parts: Vec<String> =
+        other.map(|(k, v)| format!("{k}={}", v.as_str().map_or(v.to_string(), str::to_string))).collect();
+    parts.join(" ")
 }
 
 /// A run's curve, grouped by task, variant and `extra`.

@@ -73,7 +73,9 @@ pub fn run(args: Args) -> Result<()> {
             let sweep = SweepDir::open(&sweep)?;
             match run_cell(&sweep, index)? {
                 Outcome::AlreadyDone => eprintln!("cell {index} is done already"),
-                Outcome::Busy(holder) => eprintln!("cell {index} is being trained by another process ({holder})"),
+                Outcome::Busy(holder) => {
+                    bail!("cell {index} is being trained by another process ({holder}); not started")
+                }
                 Outcome::Trained { resumed } => {
                     eprintln!("cell {index} trained to its end{}", if resumed { " (resumed)" } else { "" })
                 }
@@ -82,7 +84,7 @@ pub fn run(args: Args) -> Result<()> {
         Command::Run { sweep, jobs } => {
             let sweep = SweepDir::open(&sweep)?;
             let trained = local::run_local(&sweep, jobs)?;
-            eprintln!("{trained} cells trained; all {} done", sweep.sweep.cells.len());
+            eprintln!("{trained} cells trained now; all {} done", sweep.sweep.cells.len());
         }
         Command::Slurm { sweep, options, submit: go } => {
             let sweep = SweepDir::open(&sweep)?;

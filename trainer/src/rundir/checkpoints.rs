@@ -85,6 +85,8 @@ impl RunDir {
             }
             config_file::write(&tmp.join(CONFIG_FILE), config)?;
             fs::rename(&tmp, &final_dir).with_context(|| format!("publishing {}", final_dir.display()))?;
+            // The rename itself durable before `latest` names it.
+            fs::File::open(&dir).and_then(|d| d.sync_all()).with_context(|| format!("syncing {}", dir.display()))?;
         }
         write_atomic(&self.root.join(LATEST_FILE), name.as_bytes())?;
         Ok(name)

@@ -33,7 +33,12 @@ pub fn to_json(config: &TrainConfig) -> String {
 
 /// Parses a config file of any version up to today's.
 pub fn from_json(text: &str) -> Result<TrainConfig> {
-    let mut value: Value = serde_json::from_str(text).context("not JSON")?;
+    from_value(serde_json::from_str(text).context("not JSON")?)
+}
+
+/// A config of any version up to today's, as JSON (a file's, or a cell's
+/// in a sweep), every field it lacks at its default.
+pub fn from_value(mut value: Value) -> Result<TrainConfig> {
     let Some(fields) = value.as_object_mut() else { bail!("not a JSON object") };
     match fields.remove("format") {
         None => {}

@@ -192,8 +192,10 @@ pub fn list(base: &Path) -> Result<Vec<Listed>> {
         }
         let name = entry.file_name().to_string_lossy().into_owned();
         let run = RunDir { root: entry.path() };
-        let read =
-            run.read_config().map(|c| (run, c)).map_err(|e| format!("{e:#}").replace(&*base.to_string_lossy(), "…"));
+        let read = run
+            .read_config()
+            .map(|c| (run, c))
+            .map_err(|e| format!("{e:#}").replace(&format!("{}/", base.display()), ""));
         out.push(Listed { name, run: read });
     }
     out.sort_by(|a, b| a.name.cmp(&b.name));

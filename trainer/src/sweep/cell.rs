@@ -41,10 +41,17 @@ impl CellLock {
             .write(true)
             .open(&path)
             .with_context(|| format!("opening {}", path.display()))?;
-        match file.try_lock() {
-            Ok(()) => {}
-            Err(TryLockError::WouldBlock) => return Ok(None),
-            Err(TryLockError::Error(e)) => return Err(e).with_context(|| format!("locking {}", path.display())),
+        // A moment of patience: `is_held` (a status probe) takes the lock
+        // shared for an instant.
+        for attempt in 0.. {
+            match file.try_lock() {
+                Ok(()) => break,
+                Err(TryLockError::WouldBlock) if attempt < 10 => {
+                    std::thread::sleep(std::time::Duration::from_millis(100))
+                }
+                Err(TryLockError::WouldBlock) => return Ok(None),
+                Err(TryLockError::Error(e)) => return Err(e).with_context(|| format!("locking {}", path.display())),
+            }
         }
         let host = fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
         file.set_len(0)?;
@@ -78,7 +85,9 @@ pub fn run_cell(sweep: &SweepDir, index: usize) -> Result<Outcome> {
     if rundir::is_run(&root) && RunDir::open(&root)?.read_result()?.is_some() {
         return Ok(Outcome::AlreadyDone);
     }
-    let resumable = rundir::is_run(&root) && RunDir::open(&root)?.latest().ok().flatten().is_some();
+    // A `latest` that does not name a checkpoint is an error to look at,
+    // never a reason to start over (that would delete the checkpoints).
+    let resumable = rundir::is_run(&root) && RunDir::open(&root)?.latest()?.is_some();
     let run = match resumable {
         true => RunDir::open(&root)?,
         false => RunDir::fresh(&root)?,

@@ -56,9 +56,6 @@ pub fn run_local(sweep: &SweepDir, jobs: usize) -> Result<usize> {
                 .context("starting a cell")?;
             running.push((index, child));
         }
-        if running.is_empty() {
-            break;
-        }
         if stop.load(Ordering::SeqCst) {
             for (_, child) in &mut running {
                 let _ = child.kill();
@@ -66,6 +63,9 @@ pub fn run_local(sweep: &SweepDir, jobs: usize) -> Result<usize> {
             }
             pb.abandon();
             bail!("stopped; run `trainer sweep run` again to finish (interrupted cells resume from their checkpoints)");
+        }
+        if running.is_empty() {
+            break;
         }
         std::thread::sleep(Duration::from_millis(200));
         let mut still = vec![];
@@ -87,6 +87,16 @@ pub fn run_local(sweep: &SweepDir, jobs: usize) -> Result<usize> {
     pb.finish_and_clear();
     if !failed.is_empty() {
         bail!("cells {failed:?} failed: see `trainer sweep status` and {}", sweep.logs_dir().display());
+    }
+    let undone: Vec<usize> = sweep
+        .sweep
+        .cells
+        .iter()
+        .filter(|c| !matches!(cell_state(sweep, c), CellState::Done { .. }))
+        .map(|c| c.index)
+        .collect();
+    if !undone.is_empty() {
+        bail!("cells {undone:?} are not done (another process may be running them): see `trainer sweep status`");
     }
     Ok(trained)
 }

@@ -82,7 +82,15 @@ pub struct Cell {
     pub name: String,
     /// `[field, value]` of each axis, in the spec's order.
     pub axes: Vec<(String, Value)>,
+    /// Read like a run's `config.json`: a field added to `TrainConfig`
+    /// after the sweep was planned takes its default.
+    #[serde(deserialize_with = "older_config")]
     pub config: TrainConfig,
+}
+
+fn older_config<'de, D: Deserializer<'de>>(d: D) -> Result<TrainConfig, D::Error> {
+    crate::rundir::config_file::from_value(Value::deserialize(d)?)
+        .map_err(|e| serde::de::Error::custom(format!("{e:#}")))
 }
 
 impl Spec {
