@@ -1,5 +1,8 @@
 //! The trainer's commands, run as a user runs them.
 
+mod common;
+
+use common::deterministic_metrics;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -162,20 +165,6 @@ fn train_writes_a_complete_run_that_eval_loads_and_resume_continues() {
     let out = trainer(&["eval", "--checkpoint", run.to_str().expect("utf-8")]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("weights are corrupt"), "{}", stderr(&out));
-}
-
-/// The metrics of a run without what depends on the clock.
-fn deterministic_metrics(run: &Path) -> Vec<serde_json::Value> {
-    let text = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
-    text.lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).expect("a record");
-            let fields = v.as_object_mut().expect("an object");
-            fields.remove("wall_s");
-            fields.remove("perf/env_steps_per_s");
-            v
-        })
-        .collect()
 }
 
 /// A run stopped after any checkpoint and resumed ends bit for bit as the

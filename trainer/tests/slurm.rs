@@ -4,6 +4,9 @@
 //! training, and the result equal, bit for bit, to the same sweep run
 //! locally with `--jobs 2`.
 
+mod common;
+
+use common::deterministic_metrics;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
@@ -31,20 +34,6 @@ fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
         assert!(Instant::now() < deadline, "gave up waiting for {what}");
         std::thread::sleep(Duration::from_millis(200));
     }
-}
-
-/// A cell's metrics without the clock's fields.
-fn metrics(cell: &Path) -> Vec<serde_json::Value> {
-    let text = std::fs::read_to_string(cell.join("metrics.jsonl")).expect("metrics");
-    text.lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).expect("a record");
-            let fields = v.as_object_mut().expect("an object");
-            fields.remove("wall_s");
-            fields.remove("perf/env_steps_per_s");
-            v
-        })
-        .collect()
 }
 
 fn latest_step(cell: &Path) -> u64 {
@@ -111,7 +100,11 @@ fn a_sweep_on_slurm_survives_a_requeue_and_equals_the_local_run() {
     assert!(resumed_at.iter().any(|&n| n >= stopped_at), "resumed at {resumed_at:?}, stopped after {stopped_at}");
     for cell in ["c000__stack__dqn-rs__s0", "c001__stack__dqn-rs__s1", "c002__stack__dqrm__s0", "c003__stack__dqrm__s1"]
     {
-        assert_eq!(metrics(&slurm.join(cell)), metrics(&local.join(cell)), "{cell}: Slurm and local metrics differ");
+        assert_eq!(
+            deterministic_metrics(&slurm.join(cell)),
+            deterministic_metrics(&local.join(cell)),
+            "{cell}: Slurm and local metrics differ"
+        );
     }
     trainer(&["compare", s(&slurm)]);
     let summary = |sweep: &Path| std::fs::read_to_string(sweep.join("summary.json")).expect("summary.json");

@@ -18,13 +18,7 @@ use crate::progress::bar;
 /// Runs every cell not yet done; returns how many were trained now.
 pub fn run_local(sweep: &SweepDir, jobs: usize) -> Result<usize> {
     let jobs = jobs.max(1);
-    let todo: Vec<usize> = sweep
-        .sweep
-        .cells
-        .iter()
-        .filter(|c| !matches!(cell_state(sweep, c), CellState::Done { .. }))
-        .map(|c| c.index)
-        .collect();
+    let todo = undone(sweep);
     let total = sweep.sweep.cells.len();
     eprintln!("sweep {}: {} of {total} cells to run, {jobs} at a time", sweep.root.display(), todo.len());
     if todo.is_empty() {
@@ -88,15 +82,15 @@ pub fn run_local(sweep: &SweepDir, jobs: usize) -> Result<usize> {
     if !failed.is_empty() {
         bail!("cells {failed:?} failed: see `trainer sweep status` and {}", sweep.logs_dir().display());
     }
-    let undone: Vec<usize> = sweep
-        .sweep
-        .cells
-        .iter()
-        .filter(|c| !matches!(cell_state(sweep, c), CellState::Done { .. }))
-        .map(|c| c.index)
-        .collect();
+    let undone = undone(sweep);
     if !undone.is_empty() {
         bail!("cells {undone:?} are not done (another process may be running them): see `trainer sweep status`");
     }
     Ok(trained)
+}
+
+/// The cells not done yet, by index.
+fn undone(sweep: &SweepDir) -> Vec<usize> {
+    let cells = sweep.sweep.cells.iter();
+    cells.filter(|c| !matches!(cell_state(sweep, c), CellState::Done { .. })).map(|c| c.index).collect()
 }

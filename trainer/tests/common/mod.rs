@@ -1,0 +1,18 @@
+//! Helpers shared by the trainer's integration tests.
+
+use std::path::Path;
+
+/// A run's metrics without what depends on the clock (`wall_s`,
+/// `perf/env_steps_per_s`): what two runs of one config must agree on.
+pub fn deterministic_metrics(run: &Path) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
+    text.lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).expect("a record");
+            let fields = v.as_object_mut().expect("an object");
+            fields.remove("wall_s");
+            fields.remove("perf/env_steps_per_s");
+            v
+        })
+        .collect()
+}
