@@ -38,6 +38,12 @@ pub struct Health {
     pub web_app: bool,
     /// Whether `POST` requests need `Authorization: Bearer <token>`.
     pub writes_need_token: bool,
+    /// Whether every `/api` request but this one needs the token too (a
+    /// server reachable beyond loopback, without `--public-read`). A page
+    /// sends it as that header, or as `?access_token=` where it cannot set
+    /// headers (an `EventSource`).
+    #[serde(default)]
+    pub reads_need_token: bool,
 }
 
 /// What went wrong, machine-readably; `detail` says it to a person.
@@ -57,7 +63,7 @@ pub enum ErrorCode {
     UnsupportedMediaType,
     /// The body exceeds [`MAX_BODY_BYTES`].
     TooLarge,
-    /// A write without the server's token.
+    /// A request without the server's token where it needs one.
     Unauthorized,
     /// A `Host` the server does not answer to (DNS rebinding guard).
     ForbiddenHost,
@@ -69,8 +75,15 @@ pub enum ErrorCode {
     Corrupt,
     /// A name collision between different contents.
     Conflict,
+    /// The server is at its limit for this kind of work (replays, event
+    /// streams): try again after the `Retry-After` seconds.
+    Busy,
     Internal,
 }
+
+/// The query parameter that carries the token where a page cannot send an
+/// `Authorization` header (an `EventSource`).
+pub const ACCESS_TOKEN_PARAM: &str = "access_token";
 
 /// Every error response: `{ "error": code, "detail": text }`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

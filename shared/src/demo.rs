@@ -5,15 +5,16 @@
 //! checks again before storing it, under the name [`demo_id`] gives.
 
 use crate::api::DemoUpload;
+use crate::camera::Resolution;
 use crate::env::{Env, EnvConfig};
 use crate::episode::{check_bounds, format_hash, BoundsError, Episode, EpisodeStep, Source};
 use crate::hash::StateHasher;
 use crate::seeds::{is_test_seed, MAX_SEED, TEST_SEED_START};
 use crate::world::PhysicsConfig;
 
-/// The longest horizon a demonstration may ask for (it bounds the work of
-/// replaying one).
-pub const MAX_DEMO_HORIZON: u32 = 64;
+/// The longest horizon a demonstration may ask for: twice the paper's 8,
+/// which bounds the work of replaying one (at most this many primitives).
+pub const MAX_DEMO_HORIZON: u32 = 16;
 
 /// Why a demonstration was refused; each says what to change.
 #[derive(Debug, PartialEq, thiserror::Error)]
@@ -22,6 +23,8 @@ pub enum DemoError {
     Bounds(#[from] BoundsError),
     #[error("horizon {0} is out of range: use 1..={MAX_DEMO_HORIZON}")]
     Horizon(u32),
+    #[error("resolution {0} is not one a run trains at: use 64x32, 160x80 or 320x160")]
+    Resolution(Resolution),
     #[error("seed {0} is a test seed (from {TEST_SEED_START} on); demonstrations use training seeds so evaluation stays held out")]
     TestSeed(u64),
     #[error("a demonstration needs at least one action")]
@@ -47,11 +50,13 @@ pub fn record(upload: &DemoUpload, physics: PhysicsConfig) -> Result<Episode, De
         if env.is_goal() {
             return Err(DemoError::AfterGoal { step: i, extra: upload.actions.len() - i });
         }
-        let step = env.step(action).map_err(|e| DemoError::Action { step: i + 1, message: e.to_string() })?;
-        if step.info.block_lost {
+        // Nobody reads the camera here: the replay renders no frames.
+        let (features, info) =
+            env.step_blind(action).map_err(|e| DemoError::Action { step: i + 1, message: e.to_string() })?;
+        if info.block_lost {
             return Err(DemoError::BlockLost { step: i + 1 });
         }
-        episode.push(&env, EpisodeStep::of(action, step));
+        episode.push(&env, EpisodeStep::observed(action, features, info.outcome));
     }
     if !episode.success {
         let state = env.features().describe(env.spec().propositions);
@@ -63,6 +68,9 @@ pub fn record(upload: &DemoUpload, physics: PhysicsConfig) -> Result<Episode, De
 fn check_values(upload: &DemoUpload) -> Result<(), DemoError> {
     if !(1..=MAX_DEMO_HORIZON).contains(&upload.horizon) {
         return Err(DemoError::Horizon(upload.horizon));
+    }
+    if !Resolution::PRESETS.contains(&upload.resolution) {
+        return Err(DemoError::Resolution(upload.resolution));
     }
     if is_test_seed(upload.seed) && upload.seed <= MAX_SEED {
         return Err(DemoError::TestSeed(upload.seed));

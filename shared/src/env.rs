@@ -1,6 +1,8 @@
 //! The Gymnasium-like environment: `reset(seed)` and `step(action)` over a
 //! task's world, with actions at camera pixels.
 
+use std::sync::OnceLock;
+
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -92,7 +94,9 @@ pub struct Env {
     world: World,
     seed: u64,
     t: u32,
-    frame: Frame,
+    /// Rendered when first read after a change: a replay that reads no
+    /// images (`step_blind`) renders none.
+    frame: OnceLock<Frame>,
     features: FeatureSet,
     done: bool,
 }
@@ -103,9 +107,8 @@ impl Env {
         let spec = config.task.spec();
         let renderer = Renderer::new(config.resolution, &static_boxes(spec.layout), FLOOR_RGB);
         let world = spawn_world(spec, config.physics, seed);
-        let frame = renderer.render(&world.block_boxes());
         let features = (spec.features)(&world);
-        Self { config, spec, renderer, world, seed, t: 0, frame, features, done: false }
+        Self { config, spec, renderer, world, seed, t: 0, frame: OnceLock::new(), features, done: false }
     }
 
     /// Starts a new episode from `seed`: the same seed always gives the
@@ -122,6 +125,14 @@ impl Env {
     /// Runs `action`; an out-of-image pixel or a step after the end is an
     /// error and changes nothing.
     pub fn step(&mut self, action: Action) -> Result<Step, ActionError> {
+        let (features, info) = self.step_blind(action)?;
+        Ok(Step { observation: self.observation(), features, done: self.done, info })
+    }
+
+    /// [`step`](Self::step) without the observation: the same world, bit
+    /// for bit, but no camera frame is rendered unless one is read later.
+    /// For replays that need only features and outcomes.
+    pub fn step_blind(&mut self, action: Action) -> Result<(FeatureSet, StepInfo), ActionError> {
         let res = self.config.resolution;
         if self.done {
             return Err(ActionError::EpisodeOver);
@@ -130,7 +141,10 @@ impl Env {
             return Err(ActionError::OutOfImage { u: action.u, v: action.v, resolution: res });
         }
         let xy = res.world_xy_from_pixel(action.u, action.v);
-        let z = self.frame.height_at(action.u, action.v);
+        let z = match self.frame.get() {
+            Some(frame) => frame.height_at(action.u, action.v),
+            None => self.renderer.height_at(&self.world.block_boxes(), action.u, action.v),
+        };
         let (outcome, trajectory) = match action.primitive {
             Primitive::Pick => self.world.pick(xy.x, xy.y, z),
             Primitive::Place => self.world.place(xy.x, xy.y, z),
@@ -142,16 +156,16 @@ impl Env {
         let truncated = !goal && self.t >= self.config.horizon;
         self.done = goal || truncated || block_lost;
         let info = StepInfo { t: self.t, outcome, goal, truncated, block_lost, trajectory };
-        Ok(Step { observation: self.observation(), features: self.features, done: self.done, info })
+        Ok((self.features, info))
     }
 
     fn refresh(&mut self) {
-        self.frame = self.renderer.render(&self.world.block_boxes());
+        self.frame = OnceLock::new();
         self.features = (self.spec.features)(&self.world);
     }
 
     pub fn observation(&self) -> Observation {
-        Observation { frame: self.frame.clone(), held: self.held_colour() }
+        Observation { frame: self.frame().clone(), held: self.held_colour() }
     }
 
     /// The colour of the held block, without copying the frame.
@@ -161,7 +175,7 @@ impl Env {
 
     /// The current frame, without copying.
     pub fn frame(&self) -> &Frame {
-        &self.frame
+        self.frame.get_or_init(|| self.renderer.render(&self.world.block_boxes()))
     }
 
     pub fn features(&self) -> FeatureSet {

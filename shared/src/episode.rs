@@ -49,14 +49,14 @@ impl EpisodeStep {
     /// The record of `action` and what the world did, without an agent's
     /// Q value, reward or RM state.
     pub fn of(action: Action, step: Step) -> Self {
-        Self {
-            action,
-            features: step.features,
-            outcome: step.info.outcome,
-            q_value: None,
-            reward: None,
-            rm_state: None,
-        }
+        Self::observed(action, step.features, step.info.outcome)
+    }
+
+    /// The same from the parts of a step ([`Env::step_blind`]'s).
+    ///
+    /// [`Env::step_blind`]: crate::env::Env::step_blind
+    pub fn observed(action: Action, features: FeatureSet, outcome: Outcome) -> Self {
+        Self { action, features, outcome, q_value: None, reward: None, rm_state: None }
     }
 }
 

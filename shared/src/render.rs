@@ -137,14 +137,33 @@ impl Renderer {
         }
         frame
     }
+
+    /// The height that `render(boxes)` gives pixel `(u, v)`, bit for bit,
+    /// without rendering the frame (a replay that reads no images); the
+    /// caller checks bounds.
+    pub fn height_at(&self, boxes: &[RenderBox], u: u32, v: u32) -> f32 {
+        let res = self.resolution();
+        let mut height = self.background.height_at(u, v);
+        for b in boxes {
+            let (ua, ub, va, vb) = pixel_span(res, b);
+            if !(ua..ub).contains(&u) || !(va..vb).contains(&v) {
+                continue;
+            }
+            let p = res.world_xy_from_pixel(u, v);
+            if let Some((z, _)) = b.hit(p.x, p.y).filter(|(z, _)| *z > height) {
+                height = z;
+            }
+        }
+        height
+    }
 }
 
-fn draw_box(frame: &mut Frame, b: &RenderBox) {
-    let res = frame.resolution;
+/// The pixels `[ua, ub) × [va, vb)` whose centres (k + ½) can lie inside
+/// the footprint of `b`.
+fn pixel_span(res: Resolution, b: &RenderBox) -> (u32, u32, u32, u32) {
     let (x0, x1, y0, y1) = b.footprint();
     let (u0, v0) = res.pixel_coords(x0, y0);
     let (u1, v1) = res.pixel_coords(x1, y1);
-    // Pixels whose centre (k + ½) can lie inside the footprint.
     let range = |lo: f32, hi: f32, n: u32| -> (u32, u32) {
         let a = (lo - 0.5).ceil().max(0.0);
         let b = ((hi - 0.5).floor() + 1.0).clamp(0.0, n as f32);
@@ -152,6 +171,12 @@ fn draw_box(frame: &mut Frame, b: &RenderBox) {
     };
     let (ua, ub) = range(u0, u1, res.width);
     let (va, vb) = range(v0, v1, res.height);
+    (ua, ub, va, vb)
+}
+
+fn draw_box(frame: &mut Frame, b: &RenderBox) {
+    let res = frame.resolution;
+    let (ua, ub, va, vb) = pixel_span(res, b);
     for v in va..vb {
         for u in ua..ub {
             let p = res.world_xy_from_pixel(u, v);
@@ -208,6 +233,32 @@ mod tests {
         assert!((f.height_at(u, v) - (0.03 + 0.02 * std::f32::consts::SQRT_2)).abs() < 2e-3);
         let shade = to_u8(AMBIENT + (1.0 - AMBIENT) * s);
         assert_eq!(f.rgb_at(u + 3, v), [shade; 3]);
+    }
+
+    #[test]
+    fn one_pixel_heights_equal_the_rendered_frame_bit_for_bit() {
+        let res = Resolution::SMALL;
+        let s = std::f32::consts::FRAC_1_SQRT_2;
+        let table = RenderBox::aligned([0.5, 0.0, -0.01], [0.3, 0.6, 0.01], [0.5; 3]);
+        let tilted = RenderBox {
+            centre: [0.45, 0.1, 0.03],
+            axes: [[1.0, 0.0, 0.0], [0.0, s, s], [0.0, -s, s]],
+            half: [0.02; 3],
+            rgb: [1.0; 3],
+        };
+        let stacked = [
+            RenderBox::aligned([0.5, 0.0, 0.02], [0.05, 0.05, 0.02], [0.0, 1.0, 0.0]),
+            RenderBox::aligned([0.5, 0.0, 0.06], [0.02, 0.02, 0.02], [0.0, 0.0, 1.0]),
+            tilted,
+        ];
+        let r = Renderer::new(res, &[table], [0.0; 3]);
+        let f = r.render(&stacked);
+        for v in 0..res.height {
+            for u in 0..res.width {
+                assert_eq!(r.height_at(&stacked, u, v).to_bits(), f.height_at(u, v).to_bits(), "pixel ({u}, {v})");
+            }
+        }
+        assert!((0..res.width).any(|u| f.height_at(u, 16) > 0.05), "the scene has tall pixels to compare");
     }
 
     #[test]

@@ -6,6 +6,7 @@ use dqrm_shared::features::FeatureSet;
 use dqrm_shared::rm::{gamma_pow, AbstractDemo, PlanningGraph, RewardMachine, RmState};
 use dqrm_shared::task::TaskKind;
 use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
 
 /// Random demonstrations over `n` abstract states (`FeatureSet(i)`); node 0
 /// is the goal; each demonstration ends there.
@@ -34,7 +35,13 @@ fn start_of(rm: &RewardMachine) -> Option<usize> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, failure_persistence: None, ..ProptestConfig::default() })]
+    // The checked-in `rm_theorems.proptest-regressions` is read and its
+    // cases run first (and a new failure is added to it).
+    #![proptest_config(ProptestConfig {
+        cases: 256,
+        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("proptest-regressions"))),
+        ..ProptestConfig::default()
+    })]
 
     /// Theorem 2 (zero-valued optimal Q): every edge that brings the goal
     /// one step nearer has shaped reward exactly 0; every other feasible
@@ -64,29 +71,7 @@ proptest! {
     /// reached it collects `γ^n Pot(u_n) − Pot(u0)`.
     #[test]
     fn shaped_returns_telescope((_, demos) in demos_strategy(), gamma in 0.3f32..0.99, picks in prop::collection::vec(0usize..100, 1..12)) {
-        let rm = machine(&demos, gamma);
-        let succ = rm.graph.successors();
-        let start = start_of(&rm);
-        prop_assume!(start.is_some());
-        let start = start.expect("assumed");
-        let mut u = start;
-        let mut ret = 0.0f64;
-        let mut n = 0;
-        for p in picks {
-            if rm.states[u].goal || succ[u].is_empty() { break; }
-            let v = succ[u][p % succ[u].len()];
-            ret += f64::from(gamma_pow(gamma, n)) * f64::from(rm.shaped_reward(known(u), known(v)));
-            n += 1;
-            u = v;
-        }
-        let pot0 = f64::from(rm.potential(known(start)));
-        let g = f64::from(gamma);
-        let expected = if rm.states[u].goal {
-            -pot0 + g.powi(n as i32) * f64::from(rm.goal_constant()) + g.powi(n as i32 - 1)
-        } else {
-            g.powi(n as i32) * f64::from(rm.potential(known(u))) - pot0
-        };
-        prop_assert!((ret - expected).abs() < 1e-5, "return {} expected {}", ret, expected);
+        telescope(&demos, gamma, &picks)?;
     }
 
     /// Property 1: the unshaped machine gives reward 1 to an execution that
@@ -149,5 +134,48 @@ proptest! {
         }).collect();
         let unique: std::collections::BTreeSet<&&str> = pairs.iter().collect();
         prop_assert_eq!(unique.len(), pairs.len());
+    }
+}
+
+/// The body of `shaped_returns_telescope`.
+fn telescope(demos: &[AbstractDemo], gamma: f32, picks: &[usize]) -> Result<(), TestCaseError> {
+    let rm = machine(demos, gamma);
+    let succ = rm.graph.successors();
+    let start = start_of(&rm);
+    prop_assume!(start.is_some());
+    let start = start.expect("assumed");
+    let mut u = start;
+    let mut ret = 0.0f64;
+    let mut n = 0;
+    for &p in picks {
+        if rm.states[u].goal || succ[u].is_empty() {
+            break;
+        }
+        let v = succ[u][p % succ[u].len()];
+        ret += f64::from(gamma_pow(gamma, n)) * f64::from(rm.shaped_reward(known(u), known(v)));
+        n += 1;
+        u = v;
+    }
+    let pot0 = f64::from(rm.potential(known(start)));
+    let g = f64::from(gamma);
+    let expected = if rm.states[u].goal {
+        -pot0 + g.powi(n as i32) * f64::from(rm.goal_constant()) + g.powi(n as i32 - 1)
+    } else {
+        g.powi(n as i32) * f64::from(rm.potential(known(u))) - pot0
+    };
+    prop_assert!((ret - expected).abs() < 1e-5, "return {} expected {}", ret, expected);
+    Ok(())
+}
+
+/// The case recorded in `rm_theorems.proptest-regressions` (a lone
+/// demonstration that starts at the goal, so no path leaves a non-goal
+/// start), spelled out so that it runs whatever proptest's seeds do.
+#[test]
+fn the_recorded_regression_case_is_rejected_not_failed() {
+    let demos = vec![vec![FeatureSet(0)]];
+    assert_eq!(start_of(&machine(&demos, 0.3)), None, "the goal is the only start");
+    match telescope(&demos, 0.3, &[0]) {
+        Err(TestCaseError::Reject(_)) => {}
+        other => panic!("the case must be set aside by prop_assume, got {other:?}"),
     }
 }

@@ -82,16 +82,22 @@ impl Served {
     /// built app on an ephemeral loopback port, and reads the address it
     /// prints.
     pub fn start(dir: &Path, web: &Path) -> Self {
-        let stderr_log = dir.join("trainer-stderr.log");
+        Self::run(dir, web, &["serve", "--bind", "127.0.0.1:0"])
+    }
+
+    /// Starts `trainer <args>` (`serve`, or `train --serve …`) over `dir`'s
+    /// runs and demonstrations and the built app, and reads the address it
+    /// prints; a server bound beyond loopback is reached on 127.0.0.1.
+    pub fn run(dir: &Path, web: &Path, args: &[&str]) -> Self {
+        let stderr_log = dir.join(format!("trainer-{}-stderr.log", args[0]));
         let mut child = Command::new(trainer_binary())
-            .arg("serve")
+            .args(args)
             .arg("--runs-dir")
             .arg(dir.join("runs"))
             .arg("--demos-dir")
             .arg(dir.join("demos"))
             .arg("--web-dir")
             .arg(web)
-            .args(["--bind", "127.0.0.1:0"])
             .stdout(Stdio::piped())
             .stderr(std::fs::File::create(&stderr_log).expect("stderr log"))
             .spawn()
@@ -99,7 +105,7 @@ impl Served {
         let stdout = lines_of(child.stdout.take().expect("piped stdout"));
         let mut served = Self { child, base: String::new(), stderr_log };
         let line = served.wait_for_line(&stdout, "listening on http://");
-        served.base = line.trim_start_matches("listening on ").trim().to_string();
+        served.base = line.trim_start_matches("listening on ").trim().replace("://0.0.0.0:", "://127.0.0.1:");
         served
     }
 

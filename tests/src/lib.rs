@@ -1,10 +1,11 @@
 //! End-to-end tests of DQRM Lab live in `tests/`; this library holds their
-//! shared helpers: the workspace's paths and a WebDriver client for the
-//! browser tests.
+//! shared helpers: the workspace's paths, a real lab (server and folders),
+//! a WebDriver client and the browser tests' page.
 
 use std::path::PathBuf;
 
 pub mod lab;
+pub mod page;
 pub mod webdriver;
 
 /// The workspace root.

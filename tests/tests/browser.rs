@@ -5,14 +5,16 @@
 //! authors a whole stacking demonstration by clicking the camera image,
 //! the browser's world ends bit-equal to the native one and the upload is
 //! stored; the Q heatmaps of a shipped checkpoint show; a shipped episode
-//! replays to its recorded final state. Each scenario leaves a screenshot
-//! in `target/e2e/`.
+//! replays to its recorded final state; its share link opens that state
+//! again and the PNG exports hold pictures; a run trained with `--serve`
+//! behind a token shows its curves growing. The page must log no error.
+//! Each scenario leaves a screenshot in `target/e2e/`.
 
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use dqrm_e2e::lab::{lab_dir, target_dir, web_dist, Served};
-use dqrm_e2e::webdriver::{png_stats, Browser, PngStats};
+use dqrm_e2e::lab::{lab_dir, web_dist, Served};
+use dqrm_e2e::page::{timed, Lab, MIN_COLOURS, PATIENCE};
+use dqrm_e2e::webdriver::{base64_decode, png_stats};
 use dqrm_e2e::workspace_root;
 use dqrm_shared::api::{EpisodeFile, EpisodeFileList};
 use dqrm_shared::camera::Resolution;
@@ -22,169 +24,8 @@ use dqrm_shared::seeds::train_seed;
 use dqrm_shared::task::{OracleOrder, TaskKind};
 use serde_json::json;
 
-/// The longest any one thing the page does may take (loading, a step, an
-/// inference); the waits poll, so a fast machine never sleeps it out. The
-/// CI machine has two slow cores and renders WebGL in software.
-const PATIENCE: Duration = Duration::from_secs(60);
 /// The shipped run whose checkpoint and episodes the page shows.
 const RUN: &str = "stack__dqrm__0__default";
-/// Fewer colours than this in a canvas's screenshot means it is blank.
-const MIN_COLOURS: usize = 16;
-
-// ---------------------------------------------------------------------------
-// The lab: server, browser, artefacts.
-
-/// Where the screenshots go.
-fn artefacts_dir() -> PathBuf {
-    let dir = target_dir().join("e2e");
-    std::fs::create_dir_all(&dir).expect("create target/e2e");
-    dir
-}
-
-/// The server, the browser on its page and the screenshot folder. When a
-/// scenario panics, dropping it saves `failure.png` and prints what the
-/// page and the server said.
-struct Lab {
-    browser: Browser,
-    server: Served,
-    artefacts: PathBuf,
-    dir: PathBuf,
-}
-
-impl Lab {
-    fn start() -> Self {
-        let web = web_dist();
-        let dir = lab_dir("dqrm-browser");
-        let server = Served::start(&dir, &web);
-        let browser = Browser::start().expect("a headless Chromium under chromedriver");
-        Self { browser, server, artefacts: artefacts_dir(), dir }
-    }
-
-    /// Saves a screenshot of the viewport as `target/e2e/<name>.png`.
-    fn save_page(&self, name: &str) {
-        let png = self.browser.screenshot().expect("a page screenshot");
-        self.save(name, &png);
-    }
-
-    fn save(&self, name: &str, png: &[u8]) {
-        let path = self.artefacts.join(format!("{name}.png"));
-        std::fs::write(&path, png).unwrap_or_else(|e| panic!("write {}: {e}", path.display()));
-    }
-
-    /// Screenshots the canvas `css`, saves it as `<name>.png`, and asserts
-    /// it shows something.
-    fn assert_canvas_drawn(&self, css: &str, name: &str) -> PngStats {
-        let canvas = self.browser.find(css).expect("the canvas");
-        let png = self.browser.screenshot_element(&canvas).expect("an element screenshot");
-        self.save(name, &png);
-        let stats = png_stats(&png).expect("the screenshot is a PNG");
-        assert!(stats.is_varied(MIN_COLOURS), "{css} looks blank (see target/e2e/{name}.png): {stats:?}");
-        stats
-    }
-
-    /// The trimmed `textContent` of `css` (`None` when there is no such
-    /// element).
-    fn text_of(&self, css: &str) -> Option<String> {
-        let js = "const el = document.querySelector(arguments[0]); return el ? el.textContent.trim() : null;";
-        self.browser.execute(js, &[json!(css)]).expect("read text").as_str().map(str::to_string)
-    }
-
-    /// The attribute `name` of `css` (`None` when either is missing).
-    fn attr_of(&self, css: &str, name: &str) -> Option<String> {
-        let js = "const el = document.querySelector(arguments[0]); return el ? el.getAttribute(arguments[1]) : null;";
-        self.browser.execute(js, &[json!(css), json!(name)]).expect("read attribute").as_str().map(str::to_string)
-    }
-
-    /// Waits until the trimmed text of `css` is `want`.
-    fn wait_text(&self, css: &str, want: &str, why: &str) {
-        let js =
-            "const el = document.querySelector(arguments[0]); return !!el && el.textContent.trim() === arguments[1];";
-        if let Err(e) = self.browser.wait_until_with(js, &[json!(css), json!(want)], PATIENCE) {
-            panic!("{why}: {css} should read {want:?} but reads {:?}: {e:#}", self.text_of(css));
-        }
-    }
-
-    /// Waits until the attribute `name` of `css` is `want`.
-    fn wait_attr(&self, css: &str, name: &str, want: &str, why: &str) {
-        let js = "const el = document.querySelector(arguments[0]); return !!el && el.getAttribute(arguments[1]) === arguments[2];";
-        if let Err(e) = self.browser.wait_until_with(js, &[json!(css), json!(name), json!(want)], PATIENCE) {
-            panic!("{why}: {css}'s {name} should be {want:?} but is {:?}: {e:#}", self.attr_of(css, name));
-        }
-    }
-
-    /// Waits until the attribute `name` of `css` is there and not empty,
-    /// and returns it.
-    fn wait_attr_set(&self, css: &str, name: &str, why: &str) -> String {
-        let js = "const el = document.querySelector(arguments[0]); return !!el && !!el.getAttribute(arguments[1]);";
-        if let Err(e) = self.browser.wait_until_with(js, &[json!(css), json!(name)], PATIENCE) {
-            panic!("{why}: {css} has no {name}: {e:#}");
-        }
-        self.attr_of(css, name).expect("the attribute is set")
-    }
-
-    /// The values of the options of the `<select>` `css`.
-    fn options(&self, css: &str) -> Vec<String> {
-        let js =
-            "const el = document.querySelector(arguments[0]); return el ? Array.from(el.options, o => o.value) : [];";
-        let value = self.browser.execute(js, &[json!(css)]).expect("read options");
-        serde_json::from_value(value).expect("a list of strings")
-    }
-
-    /// Waits until the `<select>` `css` offers a non-empty value, and
-    /// returns its options.
-    fn wait_options(&self, css: &str, why: &str) -> Vec<String> {
-        let js = "const el = document.querySelector(arguments[0]); return !!el && Array.from(el.options).some(o => o.value !== '');";
-        if let Err(e) = self.browser.wait_until_with(js, &[json!(css)], PATIENCE) {
-            panic!("{why}: {css} offers nothing: {e:#}");
-        }
-        self.options(css)
-    }
-
-    /// Chooses `value` in the `<select>` `css` once it offers it.
-    fn choose(&self, css: &str, value: &str) {
-        let js = "const el = document.querySelector(arguments[0]); return !!el && Array.from(el.options).some(o => o.value === arguments[1]);";
-        if let Err(e) = self.browser.wait_until_with(js, &[json!(css), json!(value)], PATIENCE) {
-            panic!("{css} never offers {value:?}, only {:?}: {e:#}", self.options(css));
-        }
-        self.browser.select_value(css, value).expect("choose the option");
-    }
-
-    /// Clicks the element `css`.
-    fn click(&self, css: &str) {
-        let element = self.browser.wait_for(css, PATIENCE).expect("the element is there");
-        self.browser.click(&element).unwrap_or_else(|e| panic!("click {css}: {e:#}"));
-    }
-
-    /// The number in the attribute `name` of `css`.
-    fn number_attr(&self, css: &str, name: &str) -> f64 {
-        let text = self.attr_of(css, name).unwrap_or_else(|| panic!("{css} has no {name}"));
-        text.trim().parse().unwrap_or_else(|e| panic!("{css}'s {name} is {text:?}, not a number: {e}"))
-    }
-}
-
-impl Drop for Lab {
-    fn drop(&mut self) {
-        if std::thread::panicking() {
-            if let Ok(png) = self.browser.screenshot() {
-                let _ = std::fs::write(self.artefacts.join("failure.png"), png);
-            }
-            let error = self.browser.execute("return document.getElementById('error')?.textContent ?? null", &[]);
-            eprintln!("#error on the page: {error:?}");
-            eprintln!("browser console: {:#?}", self.browser.console().unwrap_or_default());
-            eprintln!("trainer stderr:\n{}", self.server.stderr());
-        } else {
-            let _ = std::fs::remove_dir_all(&self.dir);
-        }
-    }
-}
-
-/// Runs a scenario and says how long it took.
-fn timed(name: &str, scenario: impl FnOnce()) {
-    let started = Instant::now();
-    eprintln!("{name}…");
-    scenario();
-    eprintln!("{name}: {:.1?}", started.elapsed());
-}
 
 // ---------------------------------------------------------------------------
 // The scenarios.
@@ -197,8 +38,12 @@ fn the_lab_loads_authors_and_uploads_a_demo_shows_heatmaps_and_replays_in_a_brow
     timed("a. the page loads", || page_loads(&lab));
     timed("b. a stacking demonstration by clicks", || author_and_upload_a_demo(&lab));
     timed("c. heatmaps", || heatmaps(&lab));
-    timed("d. replay", || replay(&lab));
-    eprintln!("console errors: {:#?}", lab.browser.console_errors().unwrap_or_default());
+    let episode = timed("d. replay", || replay(&lab));
+    timed("e. a share link and the PNG exports", || share_and_export(&lab, &episode));
+    timed("f. the curves of a run as it trains, behind a token", || live_training(&lab));
+    // Regression: errors (a 404 for /favicon.ico) were printed, not failed.
+    let errors = lab.browser.console_errors().expect("read the console");
+    assert!(errors.is_empty(), "the page logged errors: {errors:#?}");
     eprintln!("all scenarios in {:.1?}", started.elapsed());
 }
 
@@ -304,8 +149,8 @@ fn heatmaps(lab: &Lab) {
 }
 
 /// d. A shipped evaluation episode, jumped to its last step, ends in its
-/// recorded state.
-fn replay(lab: &Lab) {
+/// recorded state; returns the episode.
+fn replay(lab: &Lab) -> Episode {
     let files = lab.wait_options("#episode-file", "the run's episode files are listed");
     let file = files.iter().find(|f| !f.is_empty()).expect("an episode file").clone();
     lab.choose("#episode-file", &file);
@@ -331,6 +176,77 @@ fn replay(lab: &Lab) {
         );
     }
     lab.save_page("04-replay");
+    episode
+}
+
+/// e. The share link of the replayed state opens that state again (the
+/// same world, bit for bit); the 3D view and the episode strip export as
+/// PNGs of the sizes the page says, with something drawn in them.
+fn share_and_export(lab: &Lab, episode: &Episode) {
+    lab.click("#share");
+    let link = lab.wait_attr_value("#share-url", "the share link is shown");
+    assert!(link.starts_with(&lab.server.base) && link.contains('#'), "share link {link:?}");
+    lab.browser.goto("about:blank").expect("leave the lab");
+    lab.browser.goto(&link).expect("open the share link");
+    lab.browser.wait_until("return document.body.dataset.ready === '1'", PATIENCE).expect("the app gets ready");
+    lab.wait_text("#state-hash", &episode.final_state_hash, "the link opens the replayed state");
+    lab.wait_text("#step-count", &episode.steps.len().to_string(), "at its last step");
+    // Downloads are anchors clicked with a data: URL; keep them instead.
+    let hook = "window.__downloads = []; HTMLAnchorElement.prototype.click = function () { \
+                window.__downloads.push({ href: this.href, name: this.download }); };";
+    lab.browser.execute(hook, &[]).expect("hook the downloads");
+    lab.click("#export-view");
+    lab.click("#export-strip");
+    lab.browser.wait_until("return window.__downloads.length === 2", PATIENCE).expect("two files are saved");
+    let files = lab.browser.execute("return window.__downloads", &[]).expect("read the downloads");
+    let strip_size = lab.wait_attr_set("#export-strip", "data-size", "the strip says its size");
+    for (file, (prefix, size)) in
+        files.as_array().expect("a list").iter().zip([("dqrm-view-", None), ("dqrm-strip-", Some(strip_size))])
+    {
+        let name = file["name"].as_str().expect("a file name");
+        let href = file["href"].as_str().expect("a data URL");
+        let png = base64_decode(href.strip_prefix("data:image/png;base64,").expect("a PNG data URL")).expect("base64");
+        let stats = png_stats(&png).unwrap_or_else(|e| panic!("{name} is not a PNG: {e:#}"));
+        assert!(name.starts_with(prefix) && name.ends_with(".png"), "{name}");
+        assert!(stats.is_varied(MIN_COLOURS), "{name} is blank: {stats:?}");
+        if let Some(size) = size {
+            assert_eq!(format!("{}x{}", stats.width, stats.height), size, "{name}");
+        }
+        lab.save(name.trim_end_matches(".png"), &png);
+        eprintln!("  {name}: {}x{}, {} colours", stats.width, stats.height, stats.distinct_colours);
+    }
+}
+
+/// f. `trainer train --serve` bound beyond loopback with a token: the lab
+/// opened once with `?token=` keeps it out of the address, reads with it
+/// (reads need it there), and its curves gain points while the run trains.
+fn live_training(lab: &Lab) {
+    const TOKEN: &str = "e2e-secret";
+    let dir = lab_dir("dqrm-browser-live");
+    #[rustfmt::skip]
+    let args = [
+        "train", "--serve", "--bind", "0.0.0.0:0", "--token", TOKEN, "--task", "stack", "--variant", "dqrm",
+        "--base", "4", "--batch-size", "8", "--batch-steps", "2000", "--eval-every", "5", "--eval-episodes", "2",
+    ];
+    let training = Served::run(&dir, &web_dist(), &args);
+    let unauthorised = ureq::get(&training.url("/api/runs")).call();
+    assert!(matches!(unauthorised, Err(ureq::Error::StatusCode(401))), "reads need the token: {unauthorised:?}");
+    lab.browser.goto(&training.url(&format!("/?token={TOKEN}"))).expect("open the training lab");
+    lab.browser.wait_until("return document.body.dataset.ready === '1'", PATIENCE).expect("the app gets ready");
+    let url = lab.browser.current_url().expect("the address");
+    assert!(!url.contains(TOKEN), "the token stays out of the address bar: {url}");
+    let runs = lab.wait_options("#run", "the training run is listed");
+    let run = runs.iter().find(|r| r.starts_with("stack__dqrm")).unwrap_or_else(|| panic!("no run in {runs:?}"));
+    lab.choose("#run", run);
+    let first: usize =
+        lab.wait_attr_set("#chart-loss", "data-points", "the loss curve is drawn").parse().expect("a count");
+    let js = "return Number(document.getElementById('chart-loss').dataset.points) > arguments[0];";
+    if let Err(e) = lab.browser.wait_until_with(js, &[json!(first)], PATIENCE) {
+        panic!("the loss curve stays at {first} points while the run trains: {e:#}\n{}", training.stderr());
+    }
+    eprintln!("  {run}: the loss curve grew from {first} to {:?} points", lab.attr_of("#chart-loss", "data-points"));
+    lab.save_page("06-live-curves");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Episode `index` of the shipped run's episode file `name` (with or

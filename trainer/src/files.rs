@@ -36,22 +36,39 @@ pub fn write_new(path: &Path, bytes: &[u8]) -> Result<bool> {
 /// call (process id and a counter), so concurrent writers in one process
 /// never share a temporary file.
 fn write_temp(path: &Path, bytes: &[u8]) -> Result<(PathBuf, PathBuf)> {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
     fs::create_dir_all(&dir).with_context(|| format!("creating folder {}", dir.display()))?;
     let name = path.file_name().with_context(|| format!("{} has no file name", path.display()))?;
-    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let tmp = dir.join(format!(".{}.{}.{n}.tmp", name.to_string_lossy(), std::process::id()));
-    let written = (|| -> std::io::Result<()> {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()
-    })();
+    let (tmp, mut file) = create_temp(&dir, &name.to_string_lossy())?;
+    let written = file.write_all(bytes).and_then(|_| file.sync_all());
     if let Err(e) = written {
         let _ = fs::remove_file(&tmp);
         return Err(e).with_context(|| format!("writing {}", tmp.display()));
     }
     Ok((dir, tmp))
+}
+
+/// Creates a temporary file that did not exist before (`create_new`: no
+/// file or link someone else placed at the name is ever opened), under a
+/// name no one can guess: process id, a counter and a per-process random
+/// number.
+fn create_temp(dir: &Path, name: &str) -> Result<(PathBuf, fs::File)> {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    static SALT: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+    let salt = *SALT.get_or_init(|| {
+        use std::hash::{BuildHasher, Hasher};
+        std::collections::hash_map::RandomState::new().build_hasher().finish()
+    });
+    for _ in 0..16 {
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let tmp = dir.join(format!(".{name}.{}.{salt:016x}.{n}.tmp", std::process::id()));
+        match fs::OpenOptions::new().write(true).create_new(true).open(&tmp) {
+            Ok(file) => return Ok((tmp, file)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e).with_context(|| format!("creating {}", tmp.display())),
+        }
+    }
+    anyhow::bail!("could not create a temporary file in {} (16 names taken)", dir.display())
 }
 
 /// Persists the folder entry (not every platform allows it) or removes the
@@ -69,6 +86,31 @@ fn finish<T>(dir: &Path, tmp: &Path, result: std::io::Result<T>) -> Result<T> {
             Err(e.into())
         }
     }
+}
+
+/// Refuses `path` if it is, or passes through, a symbolic link below
+/// `root`, so a server serves only what is inside its folders. A part that
+/// does not exist ends the check (the caller reports it missing).
+pub fn no_links_below(root: &Path, path: &Path) -> std::io::Result<()> {
+    let inside = path.strip_prefix(root).map_err(|_| {
+        std::io::Error::new(std::io::ErrorKind::InvalidInput, format!("{} is outside its folder", path.display()))
+    })?;
+    let mut at = root.to_path_buf();
+    for part in inside.components() {
+        at.push(part);
+        match fs::symlink_metadata(&at) {
+            Ok(meta) if meta.file_type().is_symlink() => {
+                let name = inside.display();
+                return Err(std::io::Error::other(format!(
+                    "{name} is a symbolic link, which the lab server does not follow"
+                )));
+            }
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(())
 }
 
 /// Expands folders among `paths` into their `*.jsonl` files (sorted, hidden

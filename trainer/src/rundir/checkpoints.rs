@@ -74,8 +74,11 @@ impl RunDir {
         let final_dir = dir.join(&name);
         if !final_dir.exists() {
             let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+            // A leftover of a killed save is removed (a link, not followed);
+            // the folder is then made new, never reused.
             let _ = fs::remove_dir_all(&tmp);
-            fs::create_dir_all(&tmp)?;
+            fs::create_dir_all(&dir)?;
+            fs::create_dir(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
             write_atomic(&tmp.join(META_FILE), meta.to_json().as_bytes())?;
             write_atomic(&tmp.join(WEIGHTS_FILE), weights)?;
             write_atomic(&tmp.join(OPTIMIZER_FILE), optimizer)?;

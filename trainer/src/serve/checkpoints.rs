@@ -5,6 +5,7 @@
 //! weights are checked against the description before they are sent.
 
 use std::fs;
+use std::io::Read;
 use std::sync::Arc;
 
 use axum::extract::State;
@@ -15,6 +16,8 @@ use axum::{Json, Router};
 use dqrm_shared::api::{check_name, CheckpointList, CheckpointSummary};
 use dqrm_shared::net::checkpoint::{weights_hash, CheckpointMeta, META_FILE, WEIGHTS_FILE};
 
+use super::cache::FileStamp;
+use super::episodes::linkless;
 use super::error::{ApiResult, Failure};
 use super::extract::ApiPath;
 use super::runs::open_run;
@@ -66,7 +69,9 @@ async fn download(
     }
     let if_none_match = headers.get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok()).map(str::to_string);
     blocking(move || {
-        let dir = open_run(&lab, &run)?.checkpoint(&name).dir;
+        let run_dir = open_run(&lab, &run)?;
+        let dir = run_dir.checkpoint(&name).dir;
+        linkless(&run_dir.root, &dir.join(&file))?;
         let meta_bytes = fs::read(dir.join(META_FILE))
             .map_err(|_| Failure::not_found(format!("run {run:?} has no checkpoint {name:?}")))?;
         let meta = std::str::from_utf8(&meta_bytes)
@@ -85,21 +90,34 @@ async fn download(
         }
         let body = match file.as_str() {
             META_FILE => meta_bytes,
-            _ => verified_weights(&dir, &meta, &name)?,
+            _ => verified_weights(&lab, &dir, &meta, &name)?,
         };
         Ok((cache, [(header::CONTENT_TYPE, content_type)], body).into_response())
     })
     .await
 }
 
-/// The weights, if their length and hash are the description's.
-fn verified_weights(dir: &std::path::Path, meta: &CheckpointMeta, name: &str) -> ApiResult<Vec<u8>> {
-    let bytes =
-        fs::read(dir.join(WEIGHTS_FILE)).map_err(|e| Failure::corrupt(format!("{name}/{WEIGHTS_FILE}: {e}")))?;
-    if bytes.len() as u64 != meta.weights_len || weights_hash(&bytes) != meta.weights_hash {
-        return Err(Failure::corrupt(format!(
-            "{name}/{WEIGHTS_FILE} does not match its description's length and hash"
-        )));
+/// The weights, if their length and hash are the description's: hashed
+/// once per version of the file, not on every download.
+fn verified_weights(lab: &Lab, dir: &std::path::Path, meta: &CheckpointMeta, name: &str) -> ApiResult<Vec<u8>> {
+    let path = dir.join(WEIGHTS_FILE);
+    let unreadable = |e: std::io::Error| Failure::corrupt(format!("{name}/{WEIGHTS_FILE}: {e}"));
+    let mut file = fs::File::open(&path).map_err(unreadable)?;
+    let stamp = FileStamp::of(&file.metadata().map_err(unreadable)?);
+    let mut bytes = Vec::with_capacity(meta.weights_len.min(1 << 30) as usize);
+    file.read_to_end(&mut bytes).map_err(unreadable)?;
+    // The hash checked is of these very bytes, read from the stamped file.
+    let matches = bytes.len() as u64 == meta.weights_len;
+    let key = path.join(&meta.weights_hash);
+    lab.verified.get(&key, stamp, || {
+        if matches && weights_hash(&bytes) == meta.weights_hash {
+            Ok(())
+        } else {
+            Err(Failure::corrupt(format!("{name}/{WEIGHTS_FILE} does not match its description's length and hash")))
+        }
+    })?;
+    if !matches {
+        return Err(Failure::corrupt(format!("{name}/{WEIGHTS_FILE} does not have its description's length")));
     }
     Ok(bytes)
 }

@@ -3,7 +3,8 @@
 //! goal, stored as `<demos>/<id>.jsonl` under its content-addressed id:
 //! written to a unique temporary file, fsynced, and linked into place
 //! without ever replacing a file, so concurrent uploads cannot overwrite
-//! each other and the same upload twice stores one file.
+//! each other and the same upload twice stores one file. Replays are
+//! bounded: one per core, a short queue, then `503` with `Retry-After`.
 
 use std::sync::Arc;
 
@@ -28,7 +29,7 @@ pub fn routes() -> Router<Arc<Lab>> {
 }
 
 async fn list(State(lab): State<Arc<Lab>>) -> ApiResult<Json<EpisodeFileList>> {
-    blocking(move || episodes::list(&lab.demos_dir).map(Json)).await
+    blocking(move || episodes::list(&lab.demos_dir, Some(&lab.demo_index)).map(Json)).await
 }
 
 async fn upload(
@@ -37,9 +38,19 @@ async fn upload(
     body: Result<Bytes, BytesRejection>,
 ) -> ApiResult<(StatusCode, Json<DemoCreated>)> {
     let upload: DemoUpload = json_body(&headers, body)?;
-    let _permit = lab.replays.acquire().await.map_err(Failure::internal)?;
-    let lab = Arc::clone(&lab);
-    blocking(move || store(&lab, &upload)).await
+    // Admitted, or refused at once when the queue is full. The admission
+    // and the core are held by the replay itself, so a client that hangs
+    // up frees neither before the replay ends (it is bounded work: at most
+    // MAX_DEMO_HORIZON primitives, no frames rendered).
+    let admitted = Arc::clone(&lab.replays_admitted).try_acquire_owned().map_err(|_| {
+        Failure::busy("every core is replaying demonstrations and the queue is full; try again in a moment")
+    })?;
+    let core = Arc::clone(&lab.replays).acquire_owned().await.map_err(Failure::internal)?;
+    blocking(move || {
+        let _held = (admitted, core);
+        store(&lab, &upload)
+    })
+    .await
 }
 
 fn store(lab: &Lab, upload: &DemoUpload) -> ApiResult<(StatusCode, Json<DemoCreated>)> {

@@ -1,7 +1,7 @@
 //! The server's one error type: a status and an [`ApiError`] body, so every
 //! failure, axum's own rejections included, answers `{error, detail}`.
 
-use axum::http::StatusCode;
+use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use dqrm_shared::api::{ApiError, ErrorCode, NameError};
@@ -10,13 +10,22 @@ use dqrm_shared::api::{ApiError, ErrorCode, NameError};
 pub struct Failure {
     pub status: StatusCode,
     pub body: ApiError,
+    /// Seconds for a `Retry-After` header (busy answers).
+    pub retry_after: Option<u32>,
 }
 
 pub type ApiResult<T> = Result<T, Failure>;
 
 impl Failure {
     pub fn new(status: StatusCode, error: ErrorCode, detail: impl Into<String>) -> Self {
-        Self { status, body: ApiError { error, detail: detail.into() } }
+        Self { status, body: ApiError { error, detail: detail.into() }, retry_after: None }
+    }
+
+    /// `503` with `Retry-After`: the server is at a limit of
+    /// [`super::limits`] for this kind of work.
+    pub fn busy(detail: impl Into<String>) -> Self {
+        let retry_after = Some(super::limits::RETRY_AFTER_SECS);
+        Self { retry_after, ..Self::new(StatusCode::SERVICE_UNAVAILABLE, ErrorCode::Busy, detail) }
     }
 
     pub fn bad_request(detail: impl Into<String>) -> Self {
@@ -58,6 +67,10 @@ impl From<anyhow::Error> for Failure {
 
 impl IntoResponse for Failure {
     fn into_response(self) -> Response {
-        (self.status, Json(self.body)).into_response()
+        let mut response = (self.status, Json(self.body)).into_response();
+        if let Some(seconds) = self.retry_after {
+            response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(seconds));
+        }
+        response
     }
 }

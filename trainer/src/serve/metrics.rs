@@ -7,7 +7,7 @@ use std::fs;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use axum::extract::State;
 use axum::http::HeaderMap;
@@ -17,11 +17,13 @@ use axum::{Json, Router};
 use dqrm_shared::api::{MetricsPage, MetricsQuery, MAX_METRICS_PAGE};
 use dqrm_shared::metrics::MetricRecord;
 use futures_util::stream::{self, Stream};
+use tokio::sync::OwnedSemaphorePermit;
 
+use super::episodes::linkless;
 use super::error::{ApiResult, Failure};
 use super::extract::{ApiPath, ApiQuery};
 use super::runs::open_run;
-use super::{blocking, Lab};
+use super::{blocking, limits, Lab};
 
 /// How often a stream looks for new lines.
 const STREAM_POLL: Duration = Duration::from_millis(250);
@@ -39,6 +41,7 @@ async fn metrics(
 ) -> ApiResult<Json<MetricsPage>> {
     blocking(move || {
         let run = open_run(&lab, &name)?;
+        linkless(&run.root, &run.metrics_path())?;
         let mut tail = MetricsTail::new(run.metrics_path(), query.since);
         let (records, more) = tail.read(MAX_METRICS_PAGE).map_err(|e| Failure::internal(format!("metrics: {e}")))?;
         let records = records.into_iter().map(|(_, r)| r).collect();
@@ -49,7 +52,10 @@ async fn metrics(
 
 /// New metric records as they are appended, one event each, with the
 /// cursor after it as the event id (a reconnecting `EventSource` sends it
-/// back as `Last-Event-ID`, so nothing is missed or repeated).
+/// back as `Last-Event-ID`, so nothing is missed or repeated). At most
+/// [`limits::MAX_STREAMS`] are open; each ends when its run folder goes,
+/// after [`limits::STREAM_IDLE`] without a record and after
+/// [`limits::STREAM_LIFETIME`] (the browser reconnects and resumes).
 async fn metrics_stream(
     State(lab): State<Arc<Lab>>,
     ApiPath(name): ApiPath<String>,
@@ -57,43 +63,85 @@ async fn metrics_stream(
     headers: HeaderMap,
 ) -> ApiResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
     let run = open_run(&lab, &name)?;
+    linkless(&run.root, &run.metrics_path())?;
+    let slot = Arc::clone(&lab.streams).try_acquire_owned().map_err(|_| {
+        Failure::busy(format!(
+            "{} metric streams are open, the most this server keeps; try again later",
+            limits::MAX_STREAMS
+        ))
+    })?;
     let resume = headers.get("last-event-id").and_then(|v| v.to_str().ok()?.parse::<u64>().ok());
     let tail = MetricsTail::new(run.metrics_path(), resume.unwrap_or(query.since));
-    let events = stream::unfold((tail, VecDeque::<(u64, MetricRecord)>::new()), |(mut tail, mut pending)| async move {
+    let state = Tailing {
+        tail,
+        root: run.root,
+        pending: VecDeque::new(),
+        opened: Instant::now(),
+        last_record: Instant::now(),
+        _slot: slot,
+    };
+    let events = stream::unfold(state, |mut state| async move {
         loop {
-            if let Some((cursor, record)) = pending.pop_front() {
+            if let Some((cursor, record)) = state.pending.pop_front() {
                 let event = Event::default().id(cursor.to_string()).data(record.to_json_line());
-                return Some((Ok(event), (tail, pending)));
+                return Some((Ok(event), state));
+            }
+            let now = Instant::now();
+            if now - state.opened > limits::STREAM_LIFETIME || now - state.last_record > limits::STREAM_IDLE {
+                return None;
             }
             tokio::time::sleep(STREAM_POLL).await;
             let (back, read) = tokio::task::spawn_blocking(move || {
-                let read = tail.read(MAX_METRICS_PAGE);
-                (tail, read)
+                // A run folder that is gone ends the stream (a reconnect
+                // then gets a 404, and the page stops asking).
+                let read = if state.root.is_dir() { state.tail.read(MAX_METRICS_PAGE).ok() } else { None };
+                (state, read)
             })
             .await
             .ok()?;
-            tail = back;
+            state = back;
             // A file that cannot be read ends the stream; the client reconnects.
-            pending.extend(read.ok()?.0);
+            let records = read?.0;
+            if !records.is_empty() {
+                state.last_record = Instant::now();
+            }
+            state.pending.extend(records);
         }
     });
     Ok(Sse::new(events).keep_alive(KeepAlive::default()))
 }
 
+/// One open stream: where it reads, what it has yet to send, and its slot
+/// among the open streams (freed when the stream is dropped).
+struct Tailing {
+    tail: MetricsTail,
+    root: PathBuf,
+    pending: VecDeque<(u64, MetricRecord)>,
+    opened: Instant,
+    last_record: Instant,
+    _slot: OwnedSemaphorePermit,
+}
+
 /// Reads `metrics.jsonl` incrementally: complete lines only (the trainer
-/// may be halfway through appending the last one), each counted once.
+/// may be halfway through appending the last one), each counted once. A
+/// file rewritten under it (`train --resume` rewinds the metrics to its
+/// checkpoint, by an atomic replace) is noticed by its inode or by being
+/// shorter than what was read, and read again from its start; lines up to
+/// the cursor already sent are not sent again, so event ids stay the line
+/// numbers of the file.
 struct MetricsTail {
     path: PathBuf,
-    /// Bytes and lines consumed so far.
+    /// Bytes and lines consumed so far, and of which file.
     offset: u64,
     lines: u64,
+    inode: Option<u64>,
     /// Lines up to this cursor are skipped.
     since: u64,
 }
 
 impl MetricsTail {
     fn new(path: PathBuf, since: u64) -> Self {
-        Self { path, offset: 0, lines: 0, since }
+        Self { path, offset: 0, lines: 0, inode: None, since }
     }
 
     /// Up to `limit` new records, each with the cursor after it, and
@@ -104,6 +152,13 @@ impl MetricsTail {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((vec![], false)),
             Err(e) => return Err(e),
         };
+        let meta = file.metadata()?;
+        let inode = inode_of(&meta);
+        if self.inode.is_some_and(|known| known != inode) || meta.len() < self.offset {
+            self.since = self.since.max(self.lines);
+            (self.offset, self.lines) = (0, 0);
+        }
+        self.inode = Some(inode);
         file.seek(SeekFrom::Start(self.offset))?;
         let mut bytes = vec![];
         file.read_to_end(&mut bytes)?;
@@ -122,6 +177,13 @@ impl MetricsTail {
         }
         Ok((records, false))
     }
+}
+
+fn inode_of(meta: &fs::Metadata) -> u64 {
+    #[cfg(unix)]
+    return std::os::unix::fs::MetadataExt::ino(meta);
+    #[cfg(not(unix))]
+    return meta.len();
 }
 
 #[cfg(test)]
@@ -149,5 +211,35 @@ mod tests {
         let mut skipping = MetricsTail::new(path, 4);
         assert_eq!(skipping.read(10).expect("reads").0.iter().map(step).collect::<Vec<_>>(), vec![(5, 5)]);
         assert_eq!(skipping.lines, 5);
+    }
+
+    /// Regression: a resume rewrote the file shorter; the byte offset then
+    /// pointed past its end (nothing was ever read again) or into the middle
+    /// of a line once it grew back, with shifted event ids.
+    #[test]
+    fn a_rewritten_file_is_read_again_from_the_line_after_the_cursor() {
+        let dir = std::env::temp_dir().join(format!("dqrm-metrics-rewrite-{}", std::process::id()));
+        fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("metrics.jsonl");
+        let line = |n: u64| format!("{{\"batch_step\":{n},\"episode\":0,\"losses/td\":0.5}}\n");
+        let lines = |range: std::ops::RangeInclusive<u64>| range.map(line).collect::<String>();
+        let step = |r: &(u64, MetricRecord)| (r.0, r.1.at.batch_step);
+        fs::write(&path, lines(1..=6)).expect("write");
+        let mut tail = MetricsTail::new(path.clone(), 0);
+        assert_eq!(tail.read(100).expect("reads").0.len(), 6);
+        // The resume: rewound to 3 lines by an atomic replace, then steps
+        // 4..=8 appended again as the run goes on.
+        fs::write(dir.join("new"), lines(1..=3)).expect("write");
+        fs::rename(dir.join("new"), &path).expect("replace");
+        assert!(tail.read(100).expect("reads").0.is_empty(), "lines 1..=3 were sent already");
+        fs::write(&path, lines(1..=8)).expect("grow");
+        let got: Vec<_> = tail.read(100).expect("reads").0.iter().map(step).collect();
+        assert_eq!(got, vec![(7, 7), (8, 8)]);
+        // Cut shorter in place (same inode) works the same way.
+        fs::write(&path, lines(1..=2)).expect("truncate");
+        assert!(tail.read(100).expect("reads").0.is_empty());
+        fs::write(&path, lines(1..=9)).expect("grow");
+        assert_eq!(tail.read(100).expect("reads").0.iter().map(step).collect::<Vec<_>>(), vec![(9, 9)]);
+        let _ = fs::remove_dir_all(&dir);
     }
 }

@@ -2,7 +2,6 @@
 //! `metrics.rs`).
 
 use std::fs;
-use std::path::Path;
 use std::sync::Arc;
 
 use axum::extract::State;
@@ -12,11 +11,13 @@ use axum::routing::get;
 use axum::{Json, Router};
 use dqrm_shared::api::{check_name, PlotList, RunDetail, RunList, RunSummary, UnreadableRun};
 
+use super::episodes::linkless;
 use super::error::{ApiResult, Failure};
 use super::extract::ApiPath;
 use super::{blocking, Lab};
 use crate::config::TrainConfig;
-use crate::rundir::{self, Listed, RunDir, CONFIG_FILE};
+use crate::files::no_links_below;
+use crate::rundir::{self, Listed, RunDir, CONFIG_FILE, RM_FILE};
 
 pub fn routes() -> Router<Arc<Lab>> {
     Router::new()
@@ -27,9 +28,11 @@ pub fn routes() -> Router<Arc<Lab>> {
         .route("/api/runs/{run}/plots/{name}", get(plot))
 }
 
-/// The run folder `name` under the runs folder, or a 400/404.
+/// The run folder `name` under the runs folder, or a 400/404 (a link in
+/// place of a run is not followed).
 pub fn open_run(lab: &Lab, name: &str) -> ApiResult<RunDir> {
     let root = lab.runs_dir.join(check_name(name)?);
+    linkless(&lab.runs_dir, &root)?;
     RunDir::open(&root).map_err(|_| Failure::not_found(format!("no run named {name:?}")))
 }
 
@@ -41,6 +44,7 @@ async fn list(State(lab): State<Arc<Lab>>) -> ApiResult<Json<RunList>> {
             if check_name(&name).is_err() {
                 continue; // a folder no URL can name
             }
+            let run = no_links_below(&lab.runs_dir, &lab.runs_dir.join(&name)).map_err(|e| e.to_string()).and(run);
             match run.and_then(|(run, config)| summary(&run, &name, &config).map_err(|e| format!("{e:#}"))) {
                 Ok(summary) => runs.push(summary),
                 Err(error) => unreadable.push(UnreadableRun { name, error }),
@@ -82,17 +86,16 @@ async fn detail(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> 
 
 /// `rm.json` as the trainer wrote it (its format is `dqrm_shared::rm`'s).
 async fn rm(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> ApiResult<Response> {
-    let bytes = blocking(move || read_file(&open_run(&lab, &name)?.rm_path())).await?;
+    let bytes = blocking(move || read_file(&open_run(&lab, &name)?, RM_FILE)).await?;
     Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response())
 }
 
-/// A file of a run, or a 404 naming it.
-fn read_file(path: &Path) -> ApiResult<Vec<u8>> {
-    fs::read(path).map_err(|e| match e.kind() {
-        std::io::ErrorKind::NotFound => {
-            let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            Failure::not_found(format!("the run has no {name} (yet)"))
-        }
+/// The file `name` of a run, or a 404 naming it.
+fn read_file(run: &RunDir, name: &str) -> ApiResult<Vec<u8>> {
+    let path = run.root.join(name);
+    linkless(&run.root, &path)?;
+    fs::read(&path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => Failure::not_found(format!("the run has no {name} (yet)")),
         _ => Failure::internal(format!("reading {}: {e}", path.display())),
     })
 }
@@ -119,7 +122,7 @@ async fn plot(State(lab): State<Arc<Lab>>, ApiPath((run, name)): ApiPath<(String
             "{name:?} is not a plot; plots are .svg files (GET …/plots lists them)"
         )));
     }
-    let bytes = blocking(move || read_file(&open_run(&lab, &run)?.root.join(name))).await?;
+    let bytes = blocking(move || read_file(&open_run(&lab, &run)?, &name)).await?;
     // A plot opened on its own runs no script and loads nothing.
     let headers = [
         (header::CONTENT_TYPE, "image/svg+xml"),

@@ -171,10 +171,35 @@ mod tests {
         }
     }
 
+    /// A network whose heatmaps are not all zero (a fresh one's are, by
+    /// its zero-initialised heads): a few large Adam steps towards random
+    /// targets at random pixels.
+    fn trained_net(batch: &Batch) -> PickPlaceNet {
+        let device = Device::flex().autodiff();
+        let mut net = PickPlaceNet::new(&dqrm_shared::net::FcnConfig::new(4).with_base(4), &device);
+        let mut optimizer = crate::train::adam::optimizer();
+        let config = StepConfig { gamma: 0.7, lr: 0.05, huber_delta: 1.0 };
+        let pixels = batch.shape[1] * batch.shape[2];
+        for round in 0..4 {
+            let pushed = Batch {
+                states: batch.states.clone(),
+                next_states: batch.states.clone(),
+                primitives: (0..batch.len())
+                    .map(|i| if (i + round) % 2 == 0 { Primitive::Pick } else { Primitive::Place })
+                    .collect(),
+                pixels: (0..batch.len()).map(|i| (i * 37 + round * 11) % pixels).collect(),
+                rewards: (0..batch.len()).map(|i| if (i + round) % 3 == 0 { 1.0 } else { -1.0 }).collect(),
+                dones: vec![true; batch.len()],
+                shape: batch.shape,
+            };
+            net = train_step(net, None, &mut optimizer, &pushed, config).0;
+        }
+        net.valid()
+    }
+
     #[test]
     fn td_targets_match_the_naive_reference() {
         let device = Device::flex();
-        let net = PickPlaceNet::new(&dqrm_shared::net::FcnConfig::new(4).with_base(4), &device);
         let shape = [4, 8, 16];
         let n = 5;
         let per: usize = shape.iter().product();
@@ -188,7 +213,10 @@ mod tests {
             dones: vec![true, false, false, true, false],
             shape,
         };
+        let net = trained_net(&batch);
         let max_next = max_next_q(&net, &batch, &device);
+        // A wrong max (of one heatmap, a min, a mean) or γ must show.
+        assert!(max_next.iter().all(|m| m.abs() > 1e-3), "the network's outputs are not zero: {max_next:?}");
         let targets = td_targets(&batch.rewards, &batch.dones, &max_next, 0.7);
         for i in 0..n {
             let x = input_tensor(&next_states[i * per..(i + 1) * per], 1, shape, &device);

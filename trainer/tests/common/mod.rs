@@ -1,6 +1,11 @@
 //! Helpers shared by the trainer's integration tests.
 
+// Each test binary uses some of these helpers, none all of them.
+#![allow(dead_code)]
+
 use std::path::Path;
+
+pub mod http;
 
 /// A run's metrics without what depends on the clock (`wall_s`,
 /// `perf/env_steps_per_s`): what two runs of one config must agree on.

@@ -257,4 +257,7 @@ fn charts(app: &App) {
         &chart::line_chart("greedy success rate vs batch steps", &curves.success, Some((0.0, 1.0))),
     );
     dom::set_html("chart-loss", &chart::line_chart("TD loss vs batch steps", &curves.loss, None));
+    // How many points each curve has, for people's tools and the tests.
+    dom::set_attr("chart-success", "data-points", &curves.success.len().to_string());
+    dom::set_attr("chart-loss", "data-points", &curves.loss.len().to_string());
 }

@@ -2,7 +2,7 @@
 //! `fetch`, the metrics stream over Server-Sent Events. Every failure
 //! becomes a sentence a person can act on.
 
-use dqrm_shared::api::ApiError;
+use dqrm_shared::api::{ApiError, ACCESS_TOKEN_PARAM};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use wasm_bindgen::{JsCast, JsValue};
@@ -22,8 +22,50 @@ pub enum IoError {
     Parse { path: String, message: String },
 }
 
+/// Where this tab keeps the server's token (`?token=` of the address).
+const TOKEN_KEY: &str = "dqrm-lab-token";
+
+/// Takes `?token=` off the page's address, so it stays out of the history
+/// and of share links, and keeps it for this tab: every request then sends
+/// it (a server reachable beyond loopback wants it on reads too).
+pub fn adopt_token() {
+    let window = window();
+    let location = window.location();
+    let Ok(params) = web_sys::UrlSearchParams::new_with_str(&location.search().unwrap_or_default()) else { return };
+    let Some(token) = params.get("token") else { return };
+    if let Ok(Some(storage)) = window.session_storage() {
+        let _ = storage.set_item(TOKEN_KEY, &token);
+    }
+    params.delete("token");
+    let rest = String::from(params.to_string());
+    let query = if rest.is_empty() { String::new() } else { format!("?{rest}") };
+    let url = format!("{}{query}{}", location.pathname().unwrap_or_default(), location.hash().unwrap_or_default());
+    if let Ok(history) = window.history() {
+        let _ = history.replace_state_with_url(&JsValue::NULL, "", Some(&url));
+    }
+}
+
+/// The token this tab was opened with, if any.
+pub fn token() -> Option<String> {
+    window().session_storage().ok()??.get_item(TOKEN_KEY).ok()?
+}
+
+/// `url` with the token as `access_token`, for what cannot send headers.
+pub fn with_token(url: &str) -> String {
+    match token() {
+        Some(t) => {
+            let sep = if url.contains('?') { '&' } else { '?' };
+            format!("{url}{sep}{ACCESS_TOKEN_PARAM}={}", seg(&t))
+        }
+        None => url.to_string(),
+    }
+}
+
 async fn send(path: &str, init: &RequestInit) -> Result<Response, IoError> {
     let request = Request::new_with_str_and_init(path, init).map_err(|e| IoError::Down(js_error(&e)))?;
+    if let Some(token) = token() {
+        let _ = request.headers().set("Authorization", &format!("Bearer {token}"));
+    }
     let response =
         JsFuture::from(window().fetch_with_request(&request)).await.map_err(|e| IoError::Down(js_error(&e)))?;
     let response: Response = response.dyn_into().map_err(|e| IoError::Down(js_error(&e)))?;

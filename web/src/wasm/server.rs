@@ -16,7 +16,7 @@ use wasm_bindgen::JsCast;
 use web_sys::MessageEvent;
 
 use super::dom;
-use super::io::{get_bytes, get_json, get_text, post_json, seg};
+use super::io::{get_bytes, get_json, get_text, post_json, seg, with_token};
 use super::state::{Lab, Shared};
 use crate::app::{LoadedPolicy, Mode};
 use crate::catalog::{Server, Upload};
@@ -203,7 +203,7 @@ async fn load_metrics(lab: &Shared, run: &str) -> Result<(), String> {
         }
     }
     let url = format!("/api/runs/{}/metrics/stream?since={since}", seg(run));
-    let source = web_sys::EventSource::new(&url).map_err(|e| dom::js_error(&e))?;
+    let source = web_sys::EventSource::new(&with_token(&url)).map_err(|e| dom::js_error(&e))?;
     let (l, run) = (lab.clone(), run.to_string());
     let onmessage = Closure::<dyn FnMut(MessageEvent)>::new(move |e: MessageEvent| {
         let Some(record) = e.data().as_string().and_then(|s| MetricRecord::from_json_line(&s).ok()) else { return };

@@ -17,7 +17,7 @@ use super::dom;
 use super::gpu::Gpu;
 use super::infer::Inference;
 use super::state::{Lab, Shared};
-use super::{controls, export, frame, server};
+use super::{controls, export, frame, io, server};
 use crate::app::App;
 use crate::share::SharedState;
 use crate::view::Preset;
@@ -39,6 +39,7 @@ pub fn start_app() {
 /// Builds the page: the scene from the link (or seed 0), the worker, the
 /// handlers, the 3D view, the frame loop, the server's lists.
 async fn start() -> Result<(), String> {
+    io::adopt_token();
     let mut app = App::new(TaskKind::Stack, Resolution::SMALL, train_seed(0));
     let hash = dom::window().location().hash().unwrap_or_default();
     let mut link_error = None;
