@@ -75,6 +75,8 @@ pub enum ErrorCode {
     Corrupt,
     /// A name collision between different contents.
     Conflict,
+    /// The client took longer than the server waits to send its request.
+    Timeout,
     /// The server is at its limit for this kind of work (replays, event
     /// streams): try again after the `Retry-After` seconds.
     Busy,

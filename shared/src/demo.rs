@@ -69,16 +69,17 @@ fn check_values(upload: &DemoUpload) -> Result<(), DemoError> {
     if !(1..=MAX_DEMO_HORIZON).contains(&upload.horizon) {
         return Err(DemoError::Horizon(upload.horizon));
     }
-    if !Resolution::PRESETS.contains(&upload.resolution) {
-        return Err(DemoError::Resolution(upload.resolution));
-    }
     if is_test_seed(upload.seed) && upload.seed <= MAX_SEED {
         return Err(DemoError::TestSeed(upload.seed));
     }
     if upload.actions.is_empty() {
         return Err(DemoError::NoActions);
     }
-    Ok(check_bounds(upload.seed, upload.resolution, upload.horizon, &upload.actions)?)
+    check_bounds(upload.seed, upload.resolution, upload.horizon, &upload.actions)?;
+    if !Resolution::PRESETS.contains(&upload.resolution) {
+        return Err(DemoError::Resolution(upload.resolution));
+    }
+    Ok(())
 }
 
 /// The id (and file stem) of a stored demonstration file:

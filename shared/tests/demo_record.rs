@@ -73,6 +73,10 @@ fn invalid_demonstrations_are_refused_with_the_reason() {
         refuse(DemoUpload { horizon: 1, ..valid.clone() }),
         DemoError::Bounds(BoundsError::TooManyActions { actions: 2, horizon: 1 })
     );
-    let skewed = DemoUpload { resolution: Resolution { width: 100, height: 80 }, ..valid };
+    let skewed = DemoUpload { resolution: Resolution { width: 100, height: 80 }, ..valid.clone() };
     assert!(refuse(skewed).to_string().contains("not 2:1"));
+    // 2:1 but no run trains there: a replay at 2048x1024 rendered 2 M pixels.
+    let huge = Resolution { width: 2048, height: 1024 };
+    assert_eq!(refuse(DemoUpload { resolution: huge, ..valid.clone() }), DemoError::Resolution(huge));
+    assert_eq!(refuse(DemoUpload { horizon: 17, ..valid }), DemoError::Horizon(17));
 }

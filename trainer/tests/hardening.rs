@@ -199,8 +199,8 @@ fn event_streams_are_capped_and_end_with_their_run() {
 }
 
 /// Finding 5: links in the runs and demonstrations folders were followed
-/// and served. Now a linked run is listed as unreadable and 404s, and a
-/// linked file inside a real run is not served.
+/// and served. Now a linked run is neither listed nor served, and a linked
+/// file inside a real run or among the demonstrations is not served.
 #[test]
 fn links_in_the_data_folders_are_not_followed() {
     let dir = tmp_dir("hard-links");
@@ -219,9 +219,8 @@ fn links_in_the_data_folders_are_not_followed() {
     std::os::unix::fs::symlink(&first, dir.join("demos/linked.jsonl")).expect("link a demo");
     let server = serve(&dir, None);
     let list: RunList = get(&server.url("/api/runs")).ok();
-    assert!(list.runs.iter().all(|r| r.name != "linked"), "{:?}", list.runs);
-    let linked = list.unreadable.iter().find(|u| u.name == "linked").expect("the linked run is listed as unreadable");
-    assert!(linked.error.contains("symbolic link"), "{}", linked.error);
+    assert!(list.runs.iter().all(|r| r.name != "linked"), "a linked run is not listed: {:?}", list.runs);
+    assert!(list.unreadable.iter().all(|u| u.name != "linked"), "{:?}", list.unreadable);
     get(&server.url("/api/runs/linked")).assert_error(404, ErrorCode::NotFound, "symbolic link");
     get(&server.url(&format!("/api/runs/{run}/plots/secret.svg"))).assert_error(
         404,

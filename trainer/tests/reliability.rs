@@ -163,6 +163,16 @@ fn hostile_requests(run: &str) -> Vec<Hostile> {
             add(format!("GET {path}"), request("GET", &path, &[], b""));
         }
     }
+    // Generated names: dangerous pieces strung together at random, on
+    // random routes (seeded, so every run sends the same requests).
+    let pieces =
+        ["..", ".", "%2e", "%2f", "%5c", "%00", "~", "%c0%ae", "%ef%bc%8f", "a", "step-", "%e2%82%ac", "%25", "+", ";"];
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(16);
+    for _ in 0..size(220, 1500) {
+        let name: String = (0..rng.random_range(1..7)).map(|_| pieces[rng.random_range(0..pieces.len())]).collect();
+        let path = templates[rng.random_range(0..templates.len())].replace("{}", &name);
+        add(format!("GET {path}"), request("GET", &path, &[], b""));
+    }
     // Traversal past the router: more segments than any route has.
     for path in ["/api/runs/../../secret.txt", "/api/runs/a/../../../secret.txt", "/api/demos/../../secret.txt"] {
         add(format!("GET {path}"), request("GET", path, &[], b""));
@@ -284,6 +294,7 @@ fn bad_demos() -> Vec<serde_json::Value> {
 fn send_raw(addr: &str, bytes: &[u8]) -> Result<(u16, String, String), String> {
     let mut stream = TcpStream::connect(addr).map_err(|e| e.to_string())?;
     stream.set_read_timeout(Some(Duration::from_secs(60))).map_err(|e| e.to_string())?;
+    stream.set_nodelay(true).map_err(|e| e.to_string())?;
     let head_len = bytes.windows(4).position(|w| w == b"\r\n\r\n").map_or(bytes.len(), |i| i + 4);
     let _ = stream.write_all(&bytes[..head_len]);
     // A large body the server refuses from its declared length (413) is not
@@ -352,7 +363,6 @@ fn hostile_requests_are_all_refused_with_json_and_cost_nothing() {
     assert_eq!(send_raw(server.addr(), &post(warm["body"].to_string().as_bytes())).expect("answers").0, 422);
     let rss_before = rss_kib(server.child.id());
     let requests = hostile_requests(&run);
-    let rounds = size(1, 2);
     let started = Instant::now();
     let slow: Vec<_> = (0..size(4, 16))
         .map(|_| {
@@ -362,24 +372,22 @@ fn hostile_requests_are_all_refused_with_json_and_cost_nothing() {
         .collect();
     let mut failures = vec![];
     let mut by_status = std::collections::BTreeMap::<u16, usize>::new();
-    for _ in 0..rounds {
-        for r in &requests {
-            match send_raw(server.addr(), &r.bytes) {
-                Ok((status, content_type, body)) => {
-                    *by_status.entry(status).or_default() += 1;
-                    let json_error = serde_json::from_str::<ApiError>(&body).is_ok();
-                    if !(400..500).contains(&status) && status != 503
-                        || !content_type.starts_with("application/json")
-                        || !json_error
-                    {
-                        failures.push(format!("{}: {status} {content_type} {}", r.what, &body[..body.len().min(200)]));
-                    }
-                    if body.contains("SENTINEL") {
-                        failures.push(format!("{}: served the file outside the data folders", r.what));
-                    }
+    for r in &requests {
+        match send_raw(server.addr(), &r.bytes) {
+            Ok((status, content_type, body)) => {
+                *by_status.entry(status).or_default() += 1;
+                let json_error = serde_json::from_str::<ApiError>(&body).is_ok();
+                if !(400..500).contains(&status) && status != 503
+                    || !content_type.starts_with("application/json")
+                    || !json_error
+                {
+                    failures.push(format!("{}: {status} {content_type} {}", r.what, &body[..body.len().min(200)]));
                 }
-                Err(e) => failures.push(format!("{}: {e}", r.what)),
+                if body.contains("SENTINEL") {
+                    failures.push(format!("{}: served the file outside the data folders", r.what));
+                }
             }
+            Err(e) => failures.push(format!("{}: {e}", r.what)),
         }
     }
     let slow: Vec<u16> = slow.into_iter().map(|h| h.join().expect("thread").unwrap_or(0)).collect();
@@ -390,13 +398,13 @@ fn hostile_requests_are_all_refused_with_json_and_cost_nothing() {
     figure(
         "hostile",
         json!({
-            "requests": requests.len() * rounds, "slow_bodies": slow.len(), "by_status": by_status,
+            "requests": requests.len(), "slow_bodies": slow.len(), "by_status": by_status,
             "slow_body_statuses": slow, "failures": failures.len(), "seconds": elapsed.as_secs_f64(),
             "rss_kib_before": rss_before, "rss_kib_after": rss_after,
             "files_changed": before_files != after_files,
         }),
     );
-    assert!(requests.len() * rounds >= 500, "at least 500 generated requests: {}", requests.len() * rounds);
+    assert!(requests.len() >= 500, "at least 500 generated requests: {}", requests.len());
     assert!(
         failures.is_empty(),
         "{} of {} not refused with a JSON error:\n{}",
@@ -404,9 +412,78 @@ fn hostile_requests_are_all_refused_with_json_and_cost_nothing() {
         requests.len(),
         failures.join("\n")
     );
-    assert!(slow.iter().all(|s| *s == 400 || *s == 408), "slow bodies are cut off: {slow:?}");
+    assert!(slow.iter().all(|s| *s == 408), "slow bodies are cut off: {slow:?}");
     assert_eq!(before_files, after_files, "no file written or changed anywhere in the lab's folder");
     assert!(rss_after <= 2 * rss_before, "RSS {rss_before} KiB before, {rss_after} KiB after");
+}
+
+/// A process's thread count and its CPU time so far (user + system ticks).
+fn threads_and_ticks(pid: u32) -> (u64, u64) {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).expect("alive");
+    let threads = status.lines().find_map(|l| l.strip_prefix("Threads:")).and_then(|n| n.trim().parse().ok());
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).expect("alive");
+    let fields: Vec<&str> = stat.rsplit_once(')').map_or("", |(_, rest)| rest).split_whitespace().collect();
+    let ticks =
+        fields.get(11).zip(fields.get(12)).and_then(|(u, s)| Some(u.parse::<u64>().ok()? + s.parse::<u64>().ok()?));
+    (threads.unwrap_or(0), ticks.unwrap_or(0))
+}
+
+/// The measurement, repeated: 200 uploads of the most costly
+/// replay a client can ask for (before: 2048×1024 and 64 steps; now the
+/// largest allowed, kitting at 320×160 with 16 steps), each client giving
+/// up after 50 ms. Before the fix the server grew to 2.2 GB and 63
+/// threads and kept both cores busy for about 50 s.
+#[test]
+fn abandoned_costly_uploads_stay_bounded() {
+    let dir = tmp_dir("rel-abandoned");
+    let server = serve(&dir, None);
+    let pid = server.child.id();
+    let body = serde_json::to_vec(&json!({
+        "task": "kitting", "seed": 1, "resolution": { "width": 320, "height": 160 }, "horizon": 16,
+        "actions": vec![json!({ "primitive": "pick", "u": 0, "v": 0 }); 16],
+    }))
+    .expect("json");
+    let rss_before = rss_kib(pid);
+    let request = request("POST", "/api/demos", &[("Content-Type", "application/json".into())], &body);
+    let sampling = AtomicBool::new(true);
+    let started = Instant::now();
+    let (peak_rss, peak_threads) = std::thread::scope(|scope| {
+        let sampler = scope.spawn(|| {
+            let (mut rss, mut threads) = (0, 0);
+            while sampling.load(Ordering::SeqCst) {
+                rss = rss.max(rss_kib(pid));
+                threads = threads.max(threads_and_ticks(pid).0);
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            (rss, threads)
+        });
+        for _ in 0..size(50, 200) {
+            let mut stream = TcpStream::connect(server.addr()).expect("connects");
+            stream.write_all(&request).expect("sends");
+            stream.set_read_timeout(Some(Duration::from_millis(50))).expect("timeout");
+            let _ = stream.read(&mut [0u8; 64]); // gives up after 50 ms
+        }
+        // Busy until the CPU time stops growing (sampled every 0.5 s).
+        let mut last = threads_and_ticks(pid).1;
+        loop {
+            std::thread::sleep(Duration::from_millis(500));
+            let now = threads_and_ticks(pid).1;
+            if now == last {
+                break;
+            }
+            last = now;
+        }
+        sampling.store(false, Ordering::SeqCst);
+        sampler.join().expect("sampler")
+    });
+    let busy_s = started.elapsed().as_secs_f64();
+    figure(
+        "abandoned_uploads",
+        json!({ "uploads": size(50, 200), "rss_kib_before": rss_before, "rss_kib_peak": peak_rss,
+                "threads_peak": peak_threads, "busy_seconds": busy_s }),
+    );
+    assert_eq!(get(&server.url("/api/health")).status, 200);
+    assert!(peak_rss < 4 * rss_before.max(16 * 1024), "peak RSS {peak_rss} KiB (before {rss_before} KiB)");
 }
 
 // ---------------------------------------------------------------------------
@@ -494,17 +571,39 @@ fn uploads_and_downloads_under_load_lose_nothing() {
 // ---------------------------------------------------------------------------
 // Faults.
 
-/// The tiny kitting run the fault figures train (the exact-resume test's).
+/// Batch steps of the fault figures' run.
+const FAULT_STEPS: u64 = 24;
+
+/// The tiny kitting run the fault figures train (the exact-resume test's,
+/// twice as long).
 fn fault_args(runs: &Path) -> Vec<String> {
+    let steps = FAULT_STEPS.to_string();
     #[rustfmt::skip]
     let args = [
         "train", "--task", "kitting", "--variant", "dqrm", "--demos", "2", "--base", "4", "--batch-size", "8",
-        "--batch-steps", "12", "--eval-every", "3", "--eval-episodes", "1", "--checkpoint-every", "1",
+        "--batch-steps", &steps, "--eval-every", "4", "--eval-episodes", "1", "--checkpoint-every", "1",
         "--explore-buffer", "20", "--target-update-every", "5",
     ];
     let mut args: Vec<String> = args.map(String::from).to_vec();
     args.extend(["--runs-dir".into(), s(runs).into()]);
     args
+}
+
+/// Both Q maps of a checkpoint's networks on a fixed input, bit for bit:
+/// what "the same weights" means (a record's bytes also carry burn's
+/// parameter ids, which are drawn anew in every process).
+fn q_maps(checkpoint: &Path) -> Vec<u32> {
+    use burn::prelude::*;
+    let meta = std::fs::read_to_string(checkpoint.join("checkpoint.json")).expect("a description");
+    let meta = CheckpointMeta::from_json(&meta).expect("it loads");
+    let device = Device::flex();
+    let net = meta.load(&std::fs::read(checkpoint.join("model.bpk")).expect("weights"), &device).expect("loads");
+    let (c, res) = (meta.input.channels(), meta.input.resolution);
+    let x: Vec<f32> = (0..c * res.pixels()).map(|i| ((i * 7919) % 113) as f32 / 113.0).collect();
+    let x = Tensor::<4>::from_data(TensorData::new(x, [1, c, res.height as usize, res.width as usize]), &device);
+    let (pick, place) = net.forward(x);
+    let floats = |t: Tensor<3>| t.into_data().to_vec::<f32>().expect("f32");
+    floats(pick).into_iter().chain(floats(place)).map(f32::to_bits).collect()
 }
 
 fn only_run(runs: &Path) -> Option<PathBuf> {
@@ -601,8 +700,8 @@ fn training_killed_at_random_moments_resumes_to_the_uninterrupted_result() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let cut = only_run(&cut_runs).expect("the cut run");
     let same_metrics = deterministic_metrics(&cut) == deterministic_metrics(&whole);
-    let weights = |run: &Path| std::fs::read(run.join("checkpoints/step-12/model.bpk")).expect("final weights");
-    let same_weights = weights(&cut) == weights(&whole);
+    let final_q = |run: &Path| q_maps(&run.join(format!("checkpoints/step-{FAULT_STEPS}")));
+    let same_weights = final_q(&cut) == final_q(&whole);
     figure(
         "kill_training",
         json!({ "kills": kills, "resumes": resumes, "fresh_starts": fresh_starts, "problems": problems.len(),

@@ -8,8 +8,6 @@
 
 use std::sync::Arc;
 
-use axum::body::Bytes;
-use axum::extract::rejection::BytesRejection;
 use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode};
 use axum::routing::get;
@@ -20,7 +18,7 @@ use dqrm_shared::episode::to_jsonl;
 use dqrm_shared::world::PhysicsConfig;
 
 use super::error::{ApiResult, Failure};
-use super::extract::json_body;
+use super::extract::{json_body, TimelyBody};
 use super::{blocking, episodes, Lab};
 use crate::files::write_new;
 
@@ -35,7 +33,7 @@ async fn list(State(lab): State<Arc<Lab>>) -> ApiResult<Json<EpisodeFileList>> {
 async fn upload(
     State(lab): State<Arc<Lab>>,
     headers: HeaderMap,
-    body: Result<Bytes, BytesRejection>,
+    body: TimelyBody,
 ) -> ApiResult<(StatusCode, Json<DemoCreated>)> {
     let upload: DemoUpload = json_body(&headers, body)?;
     // Admitted, or refused at once when the queue is full. The admission

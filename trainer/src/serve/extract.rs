@@ -1,15 +1,18 @@
 //! Extractors whose rejections are JSON [`Failure`]s (axum's own answer in
-//! plain text), and the one JSON body parser.
+//! plain text), a body read within a deadline, and the one JSON body
+//! parser.
+
+use std::convert::Infallible;
 
 use axum::body::Bytes;
-use axum::extract::rejection::BytesRejection;
-use axum::extract::{FromRequestParts, Path, Query};
+use axum::extract::{FromRequest, FromRequestParts, Path, Query, Request};
 use axum::http::request::Parts;
 use axum::http::{header, HeaderMap, StatusCode};
 use dqrm_shared::api::ErrorCode;
 use serde::de::DeserializeOwned;
 
 use super::error::Failure;
+use super::limits;
 
 /// Path parameters; a value of the wrong type is a 400.
 pub struct ApiPath<T>(pub T);
@@ -39,21 +42,39 @@ impl<S: Send + Sync, T: DeserializeOwned + Send> FromRequestParts<S> for ApiQuer
     }
 }
 
-/// Parses a JSON body read under the body limit. Requires
-/// `Content-Type: application/json`, which a cross-site form cannot send
-/// without the browser asking first (CORS, which this server never grants).
-pub fn json_body<T: DeserializeOwned>(headers: &HeaderMap, body: Result<Bytes, BytesRejection>) -> Result<T, Failure> {
+/// The whole body, read under the body limit and within
+/// [`limits::CLIENT_TIMEOUT`] in all (a client that sends a byte now and
+/// then does not hold the connection for longer).
+pub struct TimelyBody(pub Result<Bytes, Failure>);
+
+impl<S: Send + Sync> FromRequest<S> for TimelyBody {
+    type Rejection = Infallible;
+
+    async fn from_request(request: Request, state: &S) -> Result<Self, Infallible> {
+        let read = tokio::time::timeout(limits::CLIENT_TIMEOUT, Bytes::from_request(request, state)).await;
+        Ok(Self(match read {
+            Err(_) => {
+                let detail = format!("the body took longer than {:?} to arrive", limits::CLIENT_TIMEOUT);
+                Err(Failure::new(StatusCode::REQUEST_TIMEOUT, ErrorCode::Timeout, detail))
+            }
+            Ok(Err(e)) if e.status() == StatusCode::PAYLOAD_TOO_LARGE => Err(Failure::too_large()),
+            Ok(Err(e)) => Err(Failure::bad_request(e.body_text())),
+            Ok(Ok(bytes)) => Ok(bytes),
+        }))
+    }
+}
+
+/// Parses a JSON body. Requires `Content-Type: application/json`, which a
+/// cross-site form cannot send without the browser asking first (CORS,
+/// which this server never grants).
+pub fn json_body<T: DeserializeOwned>(headers: &HeaderMap, body: TimelyBody) -> Result<T, Failure> {
     let content_type = headers.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).unwrap_or("");
     let essence = content_type.split(';').next().unwrap_or("").trim();
     if !essence.eq_ignore_ascii_case("application/json") {
         let detail = format!("send JSON with Content-Type: application/json (got {content_type:?})");
         return Err(Failure::new(StatusCode::UNSUPPORTED_MEDIA_TYPE, ErrorCode::UnsupportedMediaType, detail));
     }
-    let bytes = match body {
-        Ok(bytes) => bytes,
-        Err(e) if e.status() == StatusCode::PAYLOAD_TOO_LARGE => return Err(Failure::too_large()),
-        Err(e) => return Err(Failure::bad_request(e.body_text())),
-    };
+    let bytes = body.0?;
     serde_json::from_slice(&bytes).map_err(|e| {
         use serde_json::error::Category;
         match e.classify() {

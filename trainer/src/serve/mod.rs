@@ -32,7 +32,6 @@ use hyper_util::service::TowerToHyperService;
 use tokio::sync::Semaphore;
 use tower_http::catch_panic::CatchPanicLayer;
 use tower_http::set_header::SetResponseHeaderLayer;
-use tower_http::timeout::RequestBodyTimeout;
 
 use error::Failure;
 
@@ -158,8 +157,8 @@ impl Server {
 }
 
 /// The accept loop: at most [`limits::MAX_CONNECTIONS`] connections, each
-/// given [`limits::CLIENT_TIMEOUT`] for its headers (and between requests)
-/// and again for its body.
+/// given [`limits::CLIENT_TIMEOUT`] for its headers (and between requests);
+/// a body has as long again (`extract::TimelyBody`).
 async fn accept(listener: std::net::TcpListener, app: Router) -> Result<()> {
     let listener = tokio::net::TcpListener::from_std(listener)?;
     let connections = Arc::new(Semaphore::new(limits::MAX_CONNECTIONS));
@@ -174,7 +173,7 @@ async fn accept(listener: std::net::TcpListener, app: Router) -> Result<()> {
                 continue;
             }
         };
-        let service = RequestBodyTimeout::new(app.clone(), limits::CLIENT_TIMEOUT);
+        let service = app.clone();
         tokio::spawn(async move {
             let _permit = permit;
             let connection = hyper::server::conn::http1::Builder::new()

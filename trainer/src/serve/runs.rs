@@ -16,7 +16,6 @@ use super::error::{ApiResult, Failure};
 use super::extract::ApiPath;
 use super::{blocking, Lab};
 use crate::config::TrainConfig;
-use crate::files::no_links_below;
 use crate::rundir::{self, Listed, RunDir, CONFIG_FILE, RM_FILE};
 
 pub fn routes() -> Router<Arc<Lab>> {
@@ -44,7 +43,6 @@ async fn list(State(lab): State<Arc<Lab>>) -> ApiResult<Json<RunList>> {
             if check_name(&name).is_err() {
                 continue; // a folder no URL can name
             }
-            let run = no_links_below(&lab.runs_dir, &lab.runs_dir.join(&name)).map_err(|e| e.to_string()).and(run);
             match run.and_then(|(run, config)| summary(&run, &name, &config).map_err(|e| format!("{e:#}"))) {
                 Ok(summary) => runs.push(summary),
                 Err(error) => unreadable.push(UnreadableRun { name, error }),
