@@ -489,21 +489,6 @@ fn abandoned_costly_uploads_stay_bounded() {
 // ---------------------------------------------------------------------------
 // Load.
 
-/// Posts until stored, waiting `Retry-After` on a busy answer; returns the
-/// reply and how many times it was told to wait.
-fn upload_until_stored(url: &str, body: &[u8]) -> (Reply, usize) {
-    let mut busy = 0;
-    loop {
-        let reply = post_json(url, body, None);
-        if reply.status != 503 {
-            return (reply, busy);
-        }
-        busy += 1;
-        let wait = reply.header("retry-after").parse().unwrap_or(1);
-        std::thread::sleep(Duration::from_secs(wait));
-    }
-}
-
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() as f64 - 1.0) * p).round() as usize]
 }
@@ -602,7 +587,7 @@ fn q_maps(checkpoint: &Path) -> Vec<u32> {
     let x: Vec<f32> = (0..c * res.pixels()).map(|i| ((i * 7919) % 113) as f32 / 113.0).collect();
     let x = Tensor::<4>::from_data(TensorData::new(x, [1, c, res.height as usize, res.width as usize]), &device);
     let (pick, place) = net.forward(x);
-    let floats = |t: Tensor<3>| t.into_data().to_vec::<f32>().expect("f32");
+    let floats = |t: Tensor<3>| t.into_data().try_into_vec::<f32>().expect("f32");
     floats(pick).into_iter().chain(floats(place)).map(f32::to_bits).collect()
 }
 

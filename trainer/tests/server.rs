@@ -392,7 +392,8 @@ fn hundred_concurrent_uploads_are_all_stored_and_readable() {
             .map(|u| {
                 let url = &url;
                 scope.spawn(move || {
-                    let reply = post_json(url, &to_json(u), None);
+                    // Past the replay queue the answer is 503: wait and retry.
+                    let (reply, _) = upload_until_stored(url, &to_json(u));
                     assert_eq!(reply.status, 201, "{}", String::from_utf8_lossy(&reply.body));
                     reply.json::<DemoCreated>().id
                 })

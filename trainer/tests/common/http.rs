@@ -222,3 +222,18 @@ pub fn serve(dir: &Path, token: Option<&str>) -> Served {
     }
     Served::start(dir, &args)
 }
+
+/// Posts until stored, waiting `Retry-After` on a busy answer; returns the
+/// reply and how many times it was told to wait.
+pub fn upload_until_stored(url: &str, body: &[u8]) -> (Reply, usize) {
+    let mut busy = 0;
+    loop {
+        let reply = post_json(url, body, None);
+        if reply.status != 503 {
+            return (reply, busy);
+        }
+        busy += 1;
+        let wait = reply.header("retry-after").parse().unwrap_or(1);
+        std::thread::sleep(Duration::from_secs(wait));
+    }
+}
