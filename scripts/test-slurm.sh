@@ -10,4 +10,6 @@ trap slurm_stop EXIT
 log "starting a one-node Slurm cluster"
 slurm_start
 log "the sweep through Slurm (sbatch, a requeue, the same summary as a local run)"
-cargo test -q -p dqrm-trainer --test slurm -- --ignored --nocapture 2>&1 | tee target/slurm-test.log
+# --workspace, as scripts/test.sh builds the tests: `-p dqrm-trainer` alone
+# would unify features differently and compile the dependencies again.
+cargo test -q --workspace --test slurm -- --ignored --nocapture 2>&1 | tee target/slurm-test.log

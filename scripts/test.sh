@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # The second command of the README, and what CI runs: every test.
-# Formatting, clippy with warnings as errors (native and wasm), the web app's
-# build, its tests in headless Chromium, and the whole workspace's tests
-# (unit, integration and end-to-end, the browser one included), then a
-# sweep through a one-node Slurm cluster started for it.
+# Formatting, clippy with warnings as errors (native and wasm, linted as
+# they build), the web app's build, its tests in headless Chromium, and the
+# whole workspace's tests (unit, integration and end-to-end, the browser one
+# included), then a sweep through a one-node Slurm cluster started for it.
+# The GPU backend's build is checked by scripts/check-gpu.sh (it alone
+# would cost CI ten minutes of compiling wgpu and cubecl).
 source "$(dirname "$0")/common.sh"
 cd "$(dirname "$0")/.."
 
@@ -15,24 +17,23 @@ t0=$(date +%s)
 mkdir -p target
 log "cargo fmt --check"
 cargo fmt --all -- --check
-# With the GPU backend (burn's wgpu) too, so `--features gpu` keeps building.
-log "cargo clippy -D warnings (with --features gpu)"
-cargo clippy --workspace --all-targets --features dqrm-trainer/gpu -q -- -D warnings
-# The wasm side is linted while it builds: clippy-driver is the compiler of
-# the workspace's crates (what `cargo clippy` runs, but producing code), so
-# its dependencies are compiled once, not checked and then built again.
-log "building the web app and its browser tests, clippy -D warnings on the way"
+# Clippy lints while the code builds: clippy-driver is the compiler of the
+# workspace's crates (what `cargo clippy` runs, but producing code), so
+# each dependency is compiled once, not checked and then built again.
 export RUSTC_WORKSPACE_WRAPPER=clippy-driver CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
+log "building the web app and its browser tests, clippy -D warnings on the way"
 build_web
 # The plain wasm module of the Node hash check, sharing the app's build.
 cargo build -q --release -p dqrm-wasm-golden --target wasm32-unknown-unknown --target-dir target/wasm
 log "wasm-bindgen-test in headless Chromium (world hashes, heatmaps, 3D view)"
 CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner CHROMEDRIVER=/usr/bin/chromedriver \
   cargo test --release -p dqrm-web --target wasm32-unknown-unknown --target-dir target/wasm --test browser 2>&1 | tee target/wasm-test.log
-unset RUSTC_WORKSPACE_WRAPPER CLIPPY_ARGS
-log "cargo test"
-cargo test --workspace -q 2>&1 | tee target/test.log
+# Every native target (lib, bins, tests, examples) of the workspace, linted
+# as it builds, then run; the Slurm step reuses the same build.
+log "cargo test --all-targets, clippy -D warnings on the way"
+cargo test --workspace --all-targets -q 2>&1 | tee target/test.log
 bash scripts/test-slurm.sh
+unset RUSTC_WORKSPACE_WRAPPER CLIPPY_ARGS
 cat target/wasm-test.log target/slurm-test.log >> target/test.log
 passed=$(grep -Eo '[0-9]+ passed' target/test.log | awk '{s+=$1} END {print s+0}')
 failed=$(grep -Eo '[0-9]+ failed' target/test.log | awk '{s+=$1} END {print s+0}')

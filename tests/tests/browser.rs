@@ -180,8 +180,9 @@ fn replay(lab: &Lab) -> Episode {
 }
 
 /// e. The share link of the replayed state opens that state again (the
-/// same world, bit for bit); the 3D view and the episode strip export as
-/// PNGs of the sizes the page says, with something drawn in them.
+/// same world, bit for bit); with the policy loaded, the 3D view and the
+/// episode strip (camera image and both heatmaps per state) export as PNGs
+/// of the sizes the page says, with something drawn in them.
 fn share_and_export(lab: &Lab, episode: &Episode) {
     lab.click("#share");
     let link = lab.wait_attr_value("#share-url", "the share link is shown");
@@ -191,6 +192,10 @@ fn share_and_export(lab: &Lab, episode: &Episode) {
     lab.browser.wait_until("return document.body.dataset.ready === '1'", PATIENCE).expect("the app gets ready");
     lab.wait_text("#state-hash", &episode.final_state_hash, "the link opens the replayed state");
     lab.wait_text("#step-count", &episode.steps.len().to_string(), "at its last step");
+    // The policy back on, so the strip has its heatmaps.
+    lab.choose("#run", RUN);
+    lab.wait_options("#checkpoint", "the run's checkpoints are listed");
+    lab.wait_attr("#pick-heat", "data-state", "ready", "the heatmap of the shared state is computed");
     // Downloads are anchors clicked with a data: URL; keep them instead.
     let hook = "window.__downloads = []; HTMLAnchorElement.prototype.click = function () { \
                 window.__downloads.push({ href: this.href, name: this.download }); };";
@@ -246,6 +251,9 @@ fn live_training(lab: &Lab) {
     }
     eprintln!("  {run}: the loss curve grew from {first} to {:?} points", lab.attr_of("#chart-loss", "data-points"));
     lab.save_page("06-live-curves");
+    // Leave the page before the server goes, so its stream closes cleanly.
+    lab.browser.goto("about:blank").expect("leave the training lab");
+    drop(training);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
