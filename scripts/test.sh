@@ -23,8 +23,10 @@ cargo fmt --all -- --check
 export RUSTC_WORKSPACE_WRAPPER=clippy-driver CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 log "building the web app and its browser tests, clippy -D warnings on the way"
 build_web
-# The plain wasm module of the Node hash check, sharing the app's build.
-cargo build -q --release -p dqrm-wasm-golden --target wasm32-unknown-unknown --target-dir target/wasm
+# The plain wasm module of the Node hash check, sharing the app's build:
+# built beside dqrm-web so that features unify as in trunk's build (alone,
+# it compiled the dependencies again: about 3 minutes on a fresh machine).
+cargo build -q --release -p dqrm-wasm-golden -p dqrm-web --target wasm32-unknown-unknown --target-dir target/wasm
 log "wasm-bindgen-test in headless Chromium (world hashes, heatmaps, 3D view)"
 CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner CHROMEDRIVER=/usr/bin/chromedriver \
   cargo test --release -p dqrm-web --target wasm32-unknown-unknown --target-dir target/wasm --test browser 2>&1 | tee target/wasm-test.log
