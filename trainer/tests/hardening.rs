@@ -22,16 +22,6 @@ use dqrm_shared::task::TaskKind;
 /// The server's limits (`trainer/src/serve/limits.rs`), as a client sees them.
 const MAX_STREAMS: usize = 32;
 
-/// A copy of the shipped default stacking run under `dir/runs`.
-fn shipped_run(dir: &Path) -> String {
-    let name = "stack__dqrm__0__default";
-    let from = Path::new(env!("CARGO_MANIFEST_DIR")).join("../static/runs").join(name);
-    std::fs::create_dir_all(dir.join("runs")).expect("runs");
-    let copied = std::process::Command::new("cp").arg("-r").arg(&from).arg(dir.join("runs").join(name)).status();
-    assert!(copied.expect("cp").success());
-    name.to_string()
-}
-
 fn upload_of(task: TaskKind, resolution: Resolution, horizon: u32, actions: usize) -> Vec<u8> {
     let upload =
         DemoUpload { task, seed: 1, resolution, horizon, actions: (0..actions).map(|_| Action::pick(0, 0)).collect() };

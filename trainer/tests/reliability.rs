@@ -49,15 +49,6 @@ fn rss_kib(pid: u32) -> u64 {
     line.split_whitespace().nth(1).and_then(|n| n.parse().ok()).expect("a number")
 }
 
-fn shipped_run(dir: &Path) -> String {
-    let name = "stack__dqrm__0__default";
-    let from = Path::new(env!("CARGO_MANIFEST_DIR")).join("../static/runs").join(name);
-    std::fs::create_dir_all(dir.join("runs")).expect("runs");
-    let cp = std::process::Command::new("cp").arg("-r").arg(from).arg(dir.join("runs").join(name)).status();
-    assert!(cp.expect("cp").success());
-    name.to_string()
-}
-
 /// Every file under `dir` but `skip`, with its length.
 fn tree(dir: &Path, skip: &[&str]) -> Vec<(PathBuf, u64)> {
     let mut out = vec![];

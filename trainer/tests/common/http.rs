@@ -237,3 +237,13 @@ pub fn upload_until_stored(url: &str, body: &[u8]) -> (Reply, usize) {
         std::thread::sleep(Duration::from_secs(wait));
     }
 }
+
+/// A copy of the shipped default stacking run under `dir/runs`; its name.
+pub fn shipped_run(dir: &Path) -> String {
+    let name = "stack__dqrm__0__default";
+    let from = Path::new(env!("CARGO_MANIFEST_DIR")).join("../static/runs").join(name);
+    std::fs::create_dir_all(dir.join("runs")).expect("runs");
+    let copied = Command::new("cp").arg("-r").arg(&from).arg(dir.join("runs").join(name)).status();
+    assert!(copied.expect("cp").success());
+    name.to_string()
+}
