@@ -14,8 +14,11 @@ use crate::metrics::MetricRecord;
 use crate::rm::RewardScheme;
 use crate::task::TaskKind;
 
-/// Bumped when a route or body changes incompatibly.
-pub const API_VERSION: u32 = 1;
+/// Bumped when a route or body changes incompatibly. 2: reads beyond
+/// loopback need the token, `Health.reads_need_token`, the `busy` and
+/// `timeout` error codes (a client of version 1 refuses the new health
+/// body, whose fields it denies).
+pub const API_VERSION: u32 = 2;
 /// The largest request body the server reads (a demonstration is a few
 /// hundred bytes; this leaves room and bounds memory).
 pub const MAX_BODY_BYTES: usize = 1 << 20;

@@ -39,9 +39,6 @@ impl Resolution {
     pub const HALF: Self = Self { width: 160, height: 80 };
     /// 64×32, for fast CPU training.
     pub const SMALL: Self = Self { width: 64, height: 32 };
-    /// The resolutions the network presets and the lab are made for (and
-    /// the only ones the server replays uploads at).
-    pub const PRESETS: [Self; 3] = [Self::SMALL, Self::HALF, Self::PAPER];
 
     /// Checks the 2:1 aspect and a sane size.
     pub fn new(width: u32, height: u32) -> Result<Self, ResolutionError> {

@@ -23,7 +23,7 @@ pub enum DemoError {
     Bounds(#[from] BoundsError),
     #[error("horizon {0} is out of range: use 1..={MAX_DEMO_HORIZON}")]
     Horizon(u32),
-    #[error("resolution {0} is not one a run trains at: use 64x32, 160x80 or 320x160")]
+    #[error("resolution {0} is larger than the paper's 320x160 camera, the largest the lab replays")]
     Resolution(Resolution),
     #[error("seed {0} is a test seed (from {TEST_SEED_START} on); demonstrations use training seeds so evaluation stays held out")]
     TestSeed(u64),
@@ -76,7 +76,7 @@ fn check_values(upload: &DemoUpload) -> Result<(), DemoError> {
         return Err(DemoError::NoActions);
     }
     check_bounds(upload.seed, upload.resolution, upload.horizon, &upload.actions)?;
-    if !Resolution::PRESETS.contains(&upload.resolution) {
+    if upload.resolution.height > Resolution::PAPER.height {
         return Err(DemoError::Resolution(upload.resolution));
     }
     Ok(())

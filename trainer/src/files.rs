@@ -32,9 +32,8 @@ pub fn write_new(path: &Path, bytes: &[u8]) -> Result<bool> {
     finish(&dir, &tmp, created).with_context(|| format!("writing {}", path.display()))
 }
 
-/// Writes and fsyncs a temporary file beside `path`. Its name is unique per
-/// call (process id and a counter), so concurrent writers in one process
-/// never share a temporary file.
+/// Writes and fsyncs a temporary file beside `path`, under a name unique
+/// per call and unguessable ([`create_temp`]).
 fn write_temp(path: &Path, bytes: &[u8]) -> Result<(PathBuf, PathBuf)> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
     fs::create_dir_all(&dir).with_context(|| format!("creating folder {}", dir.display()))?;

@@ -28,8 +28,8 @@ fn upload_of(task: TaskKind, resolution: Resolution, horizon: u32, actions: usiz
 }
 
 /// Finding 1: an upload could name 2048×1024 and a 64-step horizon, and
-/// every replayed step rendered a full frame; now only the resolutions a
-/// run trains at and horizons up to 16 replay.
+/// every replayed step rendered a full frame; now only resolutions up to
+/// the paper's 320×160 and horizons up to 16 replay, and render nothing.
 #[test]
 fn uploads_replay_only_at_the_resolutions_and_horizons_a_run_uses() {
     let dir = tmp_dir("hard-bounds");
@@ -39,7 +39,7 @@ fn uploads_replay_only_at_the_resolutions_and_horizons_a_run_uses() {
     post_json(&url, &upload_of(TaskKind::Stack, huge, 8, 8), None).assert_error(
         422,
         ErrorCode::InvalidDemo,
-        "is not one a run trains at",
+        "larger than the paper's 320x160",
     );
     post_json(&url, &upload_of(TaskKind::Stack, Resolution::SMALL, 64, 64), None).assert_error(
         422,
@@ -125,6 +125,9 @@ fn beyond_loopback_reads_need_the_token_unless_public_read() {
         assert_eq!(get(&server.url(&format!("{path}{sep}access_token=T"))).status, 200, "{path} with the query");
         get(&server.url(&format!("{path}{sep}access_token=wrong"))).assert_error(401, ErrorCode::Unauthorized, "");
     }
+    // The scheme's name is case-insensitive.
+    let lower = agent().get(&server.url("/api/runs")).header("authorization", "bearer T").call();
+    assert_eq!(Reply::of(lower).status, 200);
     // The query token is taken off before the handler's strict query parser.
     let page: MetricsPage = get(&server.url(&format!("/api/runs/{run}/metrics?since=0&access_token=T"))).ok();
     assert!(!page.records.is_empty());
@@ -139,6 +142,19 @@ fn beyond_loopback_reads_need_the_token_unless_public_read() {
     assert_eq!(get(&server.url("/api/runs")).status, 200, "--public-read opens reads");
     post_json(&server.url("/api/demos"), &body, None).assert_error(401, ErrorCode::Unauthorized, "writes need");
     assert_eq!(post_json(&server.url("/api/demos"), &body, Some("T")).status, 201);
+}
+
+/// A token that cannot travel in a header is refused at start, not by
+/// every request after it.
+#[test]
+fn a_token_must_be_visible_ascii() {
+    let dir = tmp_dir("hard-token-chars");
+    for token in ["clé", "two words", " padded"] {
+        let out = trainer().args(["serve", "--bind", "127.0.0.1:0", "--token", token]).current_dir(&dir).output();
+        let out = out.expect("runs");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && stderr.contains("visible ASCII"), "{token:?}: {stderr}");
+    }
 }
 
 /// Opens a metrics stream over raw TCP and returns the connection once the

@@ -2,7 +2,9 @@
 //! description and weights (the burnpack record the browser loads). A
 //! checkpoint folder never changes once published, so both are served with
 //! a strong `ETag`, `Cache-Control: immutable` and `304` on `If-None-Match`;
-//! weights are checked against the description before they are sent.
+//! weights are checked against the description's length and hash once per
+//! version of the file (length, mtime, inode), and never sent if the file
+//! changed while it was read.
 
 use std::fs;
 use std::io::Read;
@@ -25,6 +27,7 @@ use super::{blocking, Lab};
 use crate::rundir::{self, is_checkpoint_name, RunDir};
 
 const IMMUTABLE: &str = "public, max-age=31536000, immutable";
+const PRIVATE_IMMUTABLE: &str = "private, max-age=31536000, immutable";
 
 pub fn routes() -> Router<Arc<Lab>> {
     Router::new()
@@ -71,6 +74,7 @@ async fn download(
     blocking(move || {
         let run_dir = open_run(&lab, &run)?;
         let dir = run_dir.checkpoint(&name).dir;
+        linkless(&run_dir.root, &dir.join(META_FILE))?;
         linkless(&run_dir.root, &dir.join(&file))?;
         let meta_bytes = fs::read(dir.join(META_FILE))
             .map_err(|_| Failure::not_found(format!("run {run:?} has no checkpoint {name:?}")))?;
@@ -84,7 +88,9 @@ async fn download(
             _ => (format!("\"{}\"", meta.weights_hash), "application/octet-stream"),
         };
         let etag = HeaderValue::from_str(&etag).map_err(Failure::internal)?;
-        let cache = [(header::ETAG, etag.clone()), (header::CACHE_CONTROL, HeaderValue::from_static(IMMUTABLE))];
+        // Behind the token, no shared cache may keep a copy.
+        let cache_control = if lab.reads_need_token { PRIVATE_IMMUTABLE } else { IMMUTABLE };
+        let cache = [(header::ETAG, etag.clone()), (header::CACHE_CONTROL, HeaderValue::from_static(cache_control))];
         if if_none_match.as_deref().is_some_and(|v| matches_etag(v, &etag)) {
             return Ok((StatusCode::NOT_MODIFIED, cache).into_response());
         }
@@ -106,6 +112,10 @@ fn verified_weights(lab: &Lab, dir: &std::path::Path, meta: &CheckpointMeta, nam
     let stamp = FileStamp::of(&file.metadata().map_err(unreadable)?);
     let mut bytes = Vec::with_capacity(meta.weights_len.min(1 << 30) as usize);
     file.read_to_end(&mut bytes).map_err(unreadable)?;
+    // Changed while it was read: no cached check stands for these bytes.
+    if FileStamp::of(&file.metadata().map_err(unreadable)?) != stamp {
+        return Err(Failure::corrupt(format!("{name}/{WEIGHTS_FILE} changed while it was read; ask again")));
+    }
     // The hash checked is of these very bytes, read from the stamped file.
     let matches = bytes.len() as u64 == meta.weights_len;
     let key = path.join(&meta.weights_hash);

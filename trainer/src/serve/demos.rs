@@ -36,10 +36,11 @@ async fn upload(
     body: TimelyBody,
 ) -> ApiResult<(StatusCode, Json<DemoCreated>)> {
     let upload: DemoUpload = json_body(&headers, body)?;
-    // Admitted, or refused at once when the queue is full. The admission
-    // and the core are held by the replay itself, so a client that hangs
-    // up frees neither before the replay ends (it is bounded work: at most
-    // MAX_DEMO_HORIZON primitives, no frames rendered).
+    // Admitted, or refused at once when the queue is full. Once running,
+    // the admission and the core are held by the replay itself, so a client
+    // that hangs up frees neither before the replay ends (bounded work: at
+    // most MAX_DEMO_HORIZON primitives, no frames rendered); one that hangs
+    // up while queued frees its place.
     let admitted = Arc::clone(&lab.replays_admitted).try_acquire_owned().map_err(|_| {
         Failure::busy("every core is replaying demonstrations and the queue is full; try again in a moment")
     })?;

@@ -54,7 +54,11 @@ fn check(lab: &Lab, method: &Method, uri: &Uri, headers: &HeaderMap, query_token
     if !protected {
         return Ok(());
     }
-    let bearer = headers.get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()?.strip_prefix("Bearer "));
+    let bearer = headers.get(header::AUTHORIZATION).and_then(|v| {
+        let value = v.to_str().ok()?;
+        // The scheme's name is case-insensitive (RFC 9110).
+        value.get(..7).filter(|s| s.eq_ignore_ascii_case("bearer ")).map(|_| &value[7..])
+    });
     // The query form is for reads only: a write always sends the header.
     let sent = bearer.map(str::trim).or(query_token.filter(|_| !writes));
     if !sent.is_some_and(|s| same_secret(s.as_bytes(), token.as_bytes())) {

@@ -1,7 +1,9 @@
 //! What bounds the server's work, one owner for each number: connections,
 //! how long a client may take, replays running and waiting, and event
-//! streams. Past a limit a request is answered `503` with `Retry-After`
-//! at once, never queued without bound.
+//! streams, and how long a write to a client may stall. Past the replay
+//! and stream limits a request is answered `503` with `Retry-After` at
+//! once; past the connection limit, connections wait in the kernel's
+//! listen backlog.
 
 use std::time::Duration;
 
@@ -19,5 +21,8 @@ pub const MAX_STREAMS: usize = 32;
 /// `Last-Event-ID`, so a live page loses nothing.
 pub const STREAM_LIFETIME: Duration = Duration::from_secs(30 * 60);
 pub const STREAM_IDLE: Duration = Duration::from_secs(5 * 60);
+/// A write to a client that cannot go on for this long (the client stopped
+/// reading) ends its connection, freeing its slot.
+pub const WRITE_STALL: Duration = Duration::from_secs(30);
 /// What a busy answer's `Retry-After` says, in seconds.
 pub const RETRY_AFTER_SECS: u32 = 2;

@@ -183,7 +183,7 @@ fn inode_of(meta: &fs::Metadata) -> u64 {
     #[cfg(unix)]
     return std::os::unix::fs::MetadataExt::ino(meta);
     #[cfg(not(unix))]
-    return meta.len();
+    return 0; // no inode: a rewrite shows by the file being shorter
 }
 
 #[cfg(test)]

@@ -14,6 +14,7 @@ mod limits;
 mod metrics;
 mod runs;
 mod scrub;
+mod stall;
 mod web;
 
 use std::net::{SocketAddr, ToSocketAddrs};
@@ -107,6 +108,9 @@ impl Server {
                  token can upload, or bind 127.0.0.1"
             ),
             Some("") => bail!("--token must not be empty"),
+            Some(t) if !t.bytes().all(|b| b.is_ascii_graphic()) => {
+                bail!("--token must be visible ASCII without spaces (it travels in an HTTP header)")
+            }
             _ => {}
         }
         if options.public_read && options.token.is_none() {
@@ -157,8 +161,9 @@ impl Server {
 }
 
 /// The accept loop: at most [`limits::MAX_CONNECTIONS`] connections, each
-/// given [`limits::CLIENT_TIMEOUT`] for its headers (and between requests);
-/// a body has as long again (`extract::TimelyBody`).
+/// given [`limits::CLIENT_TIMEOUT`] for its headers (and between requests)
+/// and [`limits::WRITE_STALL`] for a write that cannot go on; a body has
+/// `CLIENT_TIMEOUT` again (`extract::TimelyBody`).
 async fn accept(listener: std::net::TcpListener, app: Router) -> Result<()> {
     let listener = tokio::net::TcpListener::from_std(listener)?;
     let connections = Arc::new(Semaphore::new(limits::MAX_CONNECTIONS));
@@ -179,7 +184,10 @@ async fn accept(listener: std::net::TcpListener, app: Router) -> Result<()> {
             let connection = hyper::server::conn::http1::Builder::new()
                 .timer(TokioTimer::new())
                 .header_read_timeout(limits::CLIENT_TIMEOUT)
-                .serve_connection(TokioIo::new(stream), TowerToHyperService::new(service));
+                .serve_connection(
+                    TokioIo::new(stall::StallLimit::new(stream, limits::WRITE_STALL)),
+                    TowerToHyperService::new(service),
+                );
             // A client that hangs up or times out is no error of the server's.
             let _ = connection.await;
         });

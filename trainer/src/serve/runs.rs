@@ -32,6 +32,7 @@ pub fn routes() -> Router<Arc<Lab>> {
 pub fn open_run(lab: &Lab, name: &str) -> ApiResult<RunDir> {
     let root = lab.runs_dir.join(check_name(name)?);
     linkless(&lab.runs_dir, &root)?;
+    linkless(&root, &root.join(CONFIG_FILE))?;
     RunDir::open(&root).map_err(|_| Failure::not_found(format!("no run named {name:?}")))
 }
 
@@ -104,6 +105,7 @@ async fn plots(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> A
         let entries = fs::read_dir(&run.root).map_err(|e| Failure::internal(format!("reading the run: {e}")))?;
         let mut plots: Vec<String> = entries
             .flatten()
+            .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
             .map(|e| e.file_name().to_string_lossy().into_owned())
             .filter(|n| n.ends_with(".svg") && check_name(n).is_ok())
             .collect();
