@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The trainer with burn's wgpu backend (`--features gpu`), linted: what a GPU
 # user builds. Kept out of scripts/test.sh because compiling wgpu and cubecl
-# alone takes a fresh two-core machine over ten minutes.
+# for the test build ran 9¾ minutes on two cores here and had not ended.
 source "$(dirname "$0")/common.sh"
 cd "$(dirname "$0")/.."
 ensure_toolchain

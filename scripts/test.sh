@@ -4,8 +4,8 @@
 # they build), the web app's build, its tests in headless Chromium, and the
 # whole workspace's tests (unit, integration and end-to-end, the browser one
 # included), then a sweep through a one-node Slurm cluster started for it.
-# The GPU backend's build is checked by scripts/check-gpu.sh (it alone
-# would cost CI ten minutes of compiling wgpu and cubecl).
+# The GPU backend's build is checked by scripts/check-gpu.sh (adding it to
+# the test build compiled wgpu and cubecl for 9¾ minutes and had not ended).
 source "$(dirname "$0")/common.sh"
 cd "$(dirname "$0")/.."
 

@@ -19,12 +19,17 @@ pub struct FileStamp {
 
 impl FileStamp {
     pub fn of(meta: &Metadata) -> Self {
-        #[cfg(unix)]
-        let inode = std::os::unix::fs::MetadataExt::ino(meta);
-        #[cfg(not(unix))]
-        let inode = 0;
-        Self { len: meta.len(), modified: meta.modified().ok(), inode }
+        Self { len: meta.len(), modified: meta.modified().ok(), inode: inode(meta) }
     }
+}
+
+/// The file's inode on Unix (0 elsewhere: a replaced file then shows only
+/// by its length or time).
+pub fn inode(meta: &Metadata) -> u64 {
+    #[cfg(unix)]
+    return std::os::unix::fs::MetadataExt::ino(meta);
+    #[cfg(not(unix))]
+    return 0;
 }
 
 /// Values by file, each valid for one [`FileStamp`]; at most

@@ -19,6 +19,7 @@ use dqrm_shared::metrics::MetricRecord;
 use futures_util::stream::{self, Stream};
 use tokio::sync::OwnedSemaphorePermit;
 
+use super::cache::inode;
 use super::episodes::linkless;
 use super::error::{ApiResult, Failure};
 use super::extract::{ApiPath, ApiQuery};
@@ -153,7 +154,7 @@ impl MetricsTail {
             Err(e) => return Err(e),
         };
         let meta = file.metadata()?;
-        let inode = inode_of(&meta);
+        let inode = inode(&meta);
         if self.inode.is_some_and(|known| known != inode) || meta.len() < self.offset {
             self.since = self.since.max(self.lines);
             (self.offset, self.lines) = (0, 0);
@@ -177,13 +178,6 @@ impl MetricsTail {
         }
         Ok((records, false))
     }
-}
-
-fn inode_of(meta: &fs::Metadata) -> u64 {
-    #[cfg(unix)]
-    return std::os::unix::fs::MetadataExt::ino(meta);
-    #[cfg(not(unix))]
-    return 0; // no inode: a rewrite shows by the file being shorter
 }
 
 #[cfg(test)]
