@@ -48,3 +48,5 @@ for task in ${@:-stack kitting}; do
   fi
   package "$(ls -d "$runs"/*/ | head -1)" "$task"
 done
+# The index the web app bundles, so `trunk serve` alone explores these runs.
+$trainer index static/runs

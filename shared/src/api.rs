@@ -224,6 +224,64 @@ pub struct EpisodeFile {
     pub episodes: Vec<Episode>,
 }
 
+/// The folder of the web app (`dist/`) that holds the shipped runs, copied
+/// there by trunk from `static/runs/`, so the page explores them with no
+/// lab server behind it.
+pub const SHIPPED_DIR: &str = "shipped";
+/// The shipped runs' index in that folder (and in `static/runs/`).
+pub const SHIPPED_INDEX: &str = "index.json";
+/// The `format` field of [`ShippedRuns`].
+pub const SHIPPED_FORMAT: &str = "dqrm-shipped-runs";
+pub const SHIPPED_VERSION: u32 = 1;
+
+/// `static/runs/index.json`: what the lab server would answer about the
+/// shipped runs (`trainer index` writes it from the same code), for a page
+/// with no server. Every other answer is a file of the run folders.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShippedRuns {
+    pub format: String,
+    pub version: u32,
+    /// `GET /api/runs`.
+    pub list: RunList,
+    /// Per run, in `list`'s order.
+    pub runs: Vec<ShippedRun>,
+}
+
+/// One shipped run's answers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShippedRun {
+    /// `GET /api/runs/{run}`.
+    pub detail: RunDetail,
+    /// `GET /api/runs/{run}/checkpoints`.
+    pub checkpoints: CheckpointList,
+    /// `GET /api/runs/{run}/episodes`.
+    pub episodes: EpisodeFileList,
+}
+
+impl ShippedRuns {
+    /// The index as the page reads it: the format and a version it knows.
+    pub fn from_json(text: &str) -> Result<Self, String> {
+        let index: Self = serde_json::from_str(text).map_err(|e| format!("the shipped runs' index: {e}"))?;
+        if index.format != SHIPPED_FORMAT || index.version > SHIPPED_VERSION {
+            return Err(format!("the shipped runs' index is {} version {}", index.format, index.version));
+        }
+        Ok(index)
+    }
+
+    pub fn run(&self, name: &str) -> Option<&ShippedRun> {
+        self.runs.iter().find(|r| r.detail.summary.name == name)
+    }
+
+    /// The path of a run's file under the page's folder, e.g.
+    /// `shipped/<run>/metrics.jsonl` (relative, so it works wherever the
+    /// page is served).
+    pub fn path(run: &str, file: &str) -> String {
+        format!("{SHIPPED_DIR}/{run}/{file}")
+    }
+}
+
 /// `POST /api/demos`: a demonstration authored by a person, as the actions
 /// taken from a seed's scene. The server replays it, records the features
 /// itself and stores it if it reaches the goal.

@@ -4,7 +4,7 @@
 //! `train` feature the same gradients for every weight.
 
 use burn::prelude::*;
-use dqrm_shared::net::fcn::ChannelOrder;
+use dqrm_shared::net::fcn::{self, ChannelOrder};
 use dqrm_shared::net::{nhwc, NetPreset};
 
 fn input(n: usize, c: usize, h: usize, w: usize, device: &Device) -> Tensor<4> {
@@ -105,4 +105,38 @@ impl burn::module::ModuleMapper for Shake {
             t + ripple
         })
     }
+}
+
+/// burn's own bilinear `interpolate`, the function [`fcn::upsample2`]
+/// replaces on the channels-first path.
+fn burn_bilinear2(x: Tensor<4>) -> Tensor<4> {
+    use burn::tensor::module::interpolate;
+    use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
+    let [_, _, h, w] = x.dims();
+    let options =
+        InterpolateOptions::new(InterpolateMode::Bilinear).with_align_corners(false).with_output_size([2 * h, 2 * w]);
+    interpolate(x, options)
+}
+
+#[test]
+fn the_sliced_upsampling_is_burns_bilinear_interpolation() {
+    let device = Device::flex();
+    for (h, w) in [(4, 8), (1, 3), (5, 1), (20, 40)] {
+        let x = input(2, 3, h, w, &device);
+        let got = vec(fcn::upsample2(x.clone()));
+        assert_close(got, vec(burn_bilinear2(x)), 1e-6, &format!("{h}×{w}"));
+    }
+}
+
+#[cfg(feature = "train")]
+#[test]
+fn the_sliced_upsampling_has_burns_bilinear_gradient() {
+    let device = Device::flex().autodiff();
+    let x = input(2, 3, 5, 8, &device).require_grad();
+    let weights = input(2, 3, 10, 16, &device).detach();
+    let grad_of = |f: fn(Tensor<4>) -> Tensor<4>| {
+        let grads = (f(x.clone()) * weights.clone()).sum().backward();
+        vec(x.grad(&grads).expect("x requires grad"))
+    };
+    assert_close(grad_of(fcn::upsample2), grad_of(burn_bilinear2), 1e-6, "dL/dx");
 }

@@ -155,3 +155,87 @@ fn lines_of(pipe: impl std::io::Read + Send + 'static) -> Receiver<String> {
     });
     rx
 }
+
+/// The built web app served as plain files, with no lab server behind it
+/// (what `trunk serve` alone gives): every `/api/` request is answered
+/// `502 Bad Gateway`, as by a proxy whose server is down. Stops on drop.
+pub struct StaticSite {
+    /// `http://127.0.0.1:<port>`.
+    pub base: String,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl StaticSite {
+    pub fn start(dist: &Path) -> Self {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind a loopback port");
+        let base = format!("http://{}", listener.local_addr().expect("an address"));
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let (dist, flag) = (dist.to_path_buf(), stop.clone());
+        std::thread::spawn(move || {
+            for stream in listener.incoming().flatten() {
+                if flag.load(Ordering::Relaxed) {
+                    break;
+                }
+                let dist = dist.clone();
+                std::thread::spawn(move || serve_file(stream, &dist));
+            }
+        });
+        Self { base, stop }
+    }
+
+    pub fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.base)
+    }
+}
+
+impl Drop for StaticSite {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        let _ = std::net::TcpStream::connect(self.base.trim_start_matches("http://"));
+    }
+}
+
+/// Answers one request on `stream` from the files of `dist`.
+fn serve_file(mut stream: std::net::TcpStream, dist: &Path) {
+    use std::io::{Read, Write};
+    let mut head = vec![];
+    let mut byte = [0u8; 1];
+    while !head.ends_with(b"\r\n\r\n") && head.len() < 16 << 10 {
+        match stream.read(&mut byte) {
+            Ok(1) => head.push(byte[0]),
+            _ => return,
+        }
+    }
+    let head = String::from_utf8_lossy(&head);
+    let path = head.split_whitespace().nth(1).unwrap_or("/");
+    let path = path.split(['?', '#']).next().unwrap_or("/");
+    let (status, kind, body) = if path.starts_with("/api/") {
+        ("502 Bad Gateway", "text/plain", b"no lab server behind this page".to_vec())
+    } else {
+        let rel = if path == "/" { "index.html" } else { path.trim_start_matches('/') };
+        let file = dist.join(rel);
+        match std::fs::read(&file) {
+            Ok(bytes) if !rel.split('/').any(|p| p == ".." || p.is_empty()) => ("200 OK", content_type(rel), bytes),
+            _ => ("404 Not Found", "text/plain", b"not found".to_vec()),
+        }
+    };
+    let header = format!(
+        "HTTP/1.1 {status}\r\nContent-Type: {kind}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        body.len()
+    );
+    let _ = stream.write_all(header.as_bytes()).and_then(|()| stream.write_all(&body));
+}
+
+fn content_type(path: &str) -> &'static str {
+    match path.rsplit('.').next().unwrap_or("") {
+        "html" => "text/html; charset=utf-8",
+        "js" => "text/javascript",
+        "wasm" => "application/wasm",
+        "css" => "text/css",
+        "json" | "jsonl" => "application/json",
+        "svg" => "image/svg+xml",
+        "png" => "image/png",
+        _ => "application/octet-stream",
+    }
+}

@@ -7,12 +7,14 @@
 //! stored; the Q heatmaps of a shipped checkpoint show; a shipped episode
 //! replays to its recorded final state; its share link opens that state
 //! again and the PNG exports hold pictures; a run trained with `--serve`
-//! behind a token shows its curves growing. The page must log no error.
+//! behind a token shows its curves growing; the app served as plain files,
+//! with no server, explores the shipped runs. The page must log no error
+//! (but, with no server, the one request that found none).
 //! Each scenario leaves a screenshot in `target/e2e/`.
 
 use std::time::{Duration, Instant};
 
-use dqrm_e2e::lab::{lab_dir, web_dist, Served};
+use dqrm_e2e::lab::{lab_dir, web_dist, Served, StaticSite};
 use dqrm_e2e::page::{timed, Lab, MIN_COLOURS, PATIENCE};
 use dqrm_e2e::webdriver::{base64_decode, png_stats};
 use dqrm_e2e::workspace_root;
@@ -44,6 +46,7 @@ fn the_lab_loads_authors_and_uploads_a_demo_shows_heatmaps_and_replays_in_a_brow
     // Regression: errors (a 404 for /favicon.ico) were printed, not failed.
     let errors = lab.browser.console_errors().expect("read the console");
     assert!(errors.is_empty(), "the page logged errors: {errors:#?}");
+    timed("g. the page alone, with no server: the shipped runs", || no_server(&lab));
     eprintln!("all scenarios in {:.1?}", started.elapsed());
 }
 
@@ -255,6 +258,38 @@ fn live_training(lab: &Lab) {
     lab.browser.goto("about:blank").expect("leave the training lab");
     drop(training);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// g. The built app served as plain files (as `trunk serve` alone does):
+/// the page says there is no server, lists the shipped runs from the
+/// bundled index, computes a shipped checkpoint's heatmaps, draws its
+/// curves, replays its episode to the recorded state, and will not upload.
+/// The one error it may log is the run list's request that found no
+/// server.
+fn no_server(lab: &Lab) {
+    let site = StaticSite::start(&web_dist());
+    lab.browser.goto(&site.url("/")).expect("open the page with no server");
+    lab.browser.wait_until("return document.body.dataset.ready === '1'", PATIENCE).expect("the app gets ready");
+    let js = "return document.getElementById('status').textContent.startsWith('no lab server');";
+    if let Err(e) = lab.browser.wait_until(js, PATIENCE) {
+        panic!("the page should say it has no server, but #status reads {:?}: {e:#}", lab.text_of("#status"));
+    }
+    let runs = lab.wait_options("#run", "the shipped runs are listed");
+    for shipped in [RUN, "kitting__dqrm__0__default"] {
+        assert!(runs.iter().any(|r| r == shipped), "{shipped} is not offered: {runs:?}");
+    }
+    heatmaps(lab);
+    let js = "return Number(document.getElementById('chart-success').dataset.points) > 0;";
+    lab.browser.wait_until(js, PATIENCE).expect("the shipped run's success curve is drawn from its metrics.jsonl");
+    replay(lab);
+    lab.click("#step-end");
+    let disabled = lab.browser.execute("return document.getElementById('upload').disabled", &[]).expect("read");
+    assert_eq!(disabled, json!(true), "with no server the upload button is disabled");
+    lab.save_page("07-no-server");
+    let errors = lab.browser.console_errors().expect("read the console");
+    let unexpected: Vec<_> = errors.iter().filter(|e| !(e.contains("/api/runs") && e.contains("502"))).collect();
+    assert!(unexpected.is_empty(), "with no server the page logged errors beyond its one probe: {unexpected:#?}");
+    lab.browser.goto("about:blank").expect("leave the page");
 }
 
 /// Episode `index` of the shipped run's episode file `name` (with or

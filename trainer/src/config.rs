@@ -69,6 +69,13 @@ pub struct TrainConfig {
     /// the CPU preset's default was chosen by measurement (docs/RESULTS.md).
     #[arg(long, default_value_t = 3e-3)]
     pub lr: f64,
+    /// Batch updates over which the learning rate rises linearly from
+    /// `lr / warmup` to `lr`; 0 (the paper, and this trainer before
+    /// 2026-12-17) starts at `lr`. Adam's first steps move every weight by
+    /// about `lr` whatever the gradient's size.
+    #[arg(long, default_value_t = 0)]
+    #[serde(default)]
+    pub lr_warmup: u64,
     /// Batch size (the paper: 64), half from each buffer.
     #[arg(long, default_value_t = 64)]
     pub batch_size: usize,
@@ -98,6 +105,16 @@ pub struct TrainConfig {
     /// online network.
     #[arg(long, default_value_t = 0)]
     pub target_update_every: u64,
+    /// Q of every pixel in a fresh network (the output layer's bias; its
+    /// weights start at zero). The paper is silent; 0 was this trainer's
+    /// choice before 2026-12-17. Under the shaping Q* = 0 for optimal
+    /// actions, so at 0 every untried pixel ties with the optimum and a
+    /// greedy policy that had learned drifts onto untried pixels (image
+    /// edges, empty table); below 0 only what training raised wins
+    /// (docs/RESULTS.md, "Learning that holds").
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    #[serde(default)]
+    pub initial_q: f32,
     /// δ of the Huber loss.
     #[arg(long, default_value_t = 1.0)]
     pub huber_delta: f32,
@@ -115,6 +132,15 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
+    /// The learning rate of batch update `step` (0-based): [`Self::lr`]
+    /// after [`Self::lr_warmup`] updates, rising linearly before.
+    pub fn lr_at(&self, step: u64) -> f64 {
+        if step >= self.lr_warmup {
+            return self.lr;
+        }
+        self.lr * (step + 1) as f64 / self.lr_warmup as f64
+    }
+
     /// Every field at its command-line default, for `task`: what a
     /// `config.json` written before a field existed means by its absence.
     pub fn defaults(task: TaskKind) -> Self {

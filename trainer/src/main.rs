@@ -49,6 +49,8 @@ enum Command {
     /// Serve the lab: runs, checkpoints, episodes and demonstrations over
     /// HTTP, and the built web app.
     Serve(cmd::serve::Args),
+    /// Index a runs folder for the web app to bundle (static/runs/index.json).
+    Index(cmd::index::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -72,5 +74,6 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Bench(args) => cmd::bench::run(args),
         Command::Serve(args) => cmd::serve::run(args),
         Command::Sweep(args) => cmd::sweep::run(args),
+        Command::Index(args) => cmd::index::run(args),
     }
 }

@@ -44,6 +44,12 @@ pub struct Group {
     /// Per run (in `runs`' order): the first evaluated batch step at or
     /// above `level`, `None` if never.
     pub first_at_level: Vec<Option<u64>>,
+    /// Per run: the lowest evaluation after that first one (`None` if the
+    /// run never reached `level`, or that was its last evaluation): how far
+    /// a policy fell once it had learned. Absent in summaries written
+    /// before it existed.
+    #[serde(default)]
+    pub lowest_after_level: Vec<Option<f64>>,
     /// Mean of the runs' last evaluations.
     pub final_mean: f64,
 }
@@ -86,8 +92,15 @@ fn group(label: &str, runs: &[&RunCurve], level: f64) -> Group {
         seeds: runs.iter().map(|r| r.seed).collect(),
         curve,
         first_at_level: runs.iter().map(|r| r.points.iter().find(|p| p.1 >= level).map(|p| p.0)).collect(),
+        lowest_after_level: runs.iter().map(|r| lowest_after(&r.points, level)).collect(),
         final_mean: finals.iter().sum::<f64>() / finals.len().max(1) as f64,
     }
+}
+
+/// The lowest evaluation after the first at or above `level`.
+pub fn lowest_after(points: &[(u64, f64)], level: f64) -> Option<f64> {
+    let first = points.iter().position(|p| p.1 >= level)?;
+    points[first + 1..].iter().map(|p| p.1).reduce(f64::min)
 }
 
 /// A run's success at batch step `x`: its latest evaluation at or before
@@ -164,5 +177,17 @@ mod tests {
         assert_eq!(dqrm.curve.iter().map(|p| p.mean).collect::<Vec<_>>(), [0.725, 0.95]);
         assert!(dqrm.curve[0].lo < 0.725 && dqrm.curve[0].hi <= 1.0);
         assert_eq!(s.groups[0].first_at_level, [None]);
+        assert_eq!(dqrm.lowest_after_level, [None, Some(0.9)]);
+    }
+
+    #[test]
+    fn the_lowest_evaluation_counts_only_after_the_level_was_reached() {
+        let points = [(5, 0.0), (10, 0.95), (15, 0.6), (20, 1.0)];
+        assert_eq!(lowest_after(&points, 0.9), Some(0.6));
+        assert_eq!(lowest_after(&points, 0.99), None, "reached only at the last evaluation");
+        assert_eq!(lowest_after(&points[..2], 0.9), None);
+        // summary.json files written before the field read as empty.
+        let old = r#"{"label":"x","runs":[],"seeds":[],"curve":[],"first_at_level":[],"final_mean":0.0}"#;
+        assert_eq!(serde_json::from_str::<Group>(old).expect("an older group").lowest_after_level, []);
     }
 }

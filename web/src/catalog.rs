@@ -5,7 +5,7 @@
 //! here; the page draws its lists and lines from it.
 
 use dqrm_shared::api::{
-    CheckpointList, CheckpointSummary, DemoCreated, EpisodeFileSummary, RunList, RunSummary, UnreadableRun,
+    CheckpointList, CheckpointSummary, DemoCreated, EpisodeFileSummary, RunList, RunSummary, ShippedRuns, UnreadableRun,
 };
 use dqrm_shared::episode::Episode;
 use dqrm_shared::metrics::MetricRecord;
@@ -20,6 +20,18 @@ pub enum Server {
     Connected,
     /// It did not answer the run list: the page works with demonstrations only.
     Offline,
+    /// It did not answer, and the runs bundled with the page stand in
+    /// ([`ShippedRuns`]): their policies, heatmaps, replays and curves, but
+    /// no uploads, live curves or other runs.
+    Shipped,
+}
+
+impl Server {
+    /// Whether demonstrations can be uploaded (stored and replayed by a
+    /// server).
+    pub fn takes_uploads(&self) -> bool {
+        *self == Self::Connected
+    }
 }
 
 /// The last demonstration upload.
@@ -73,6 +85,8 @@ pub struct Catalog {
     /// The demonstration files on the server.
     pub demo_files: Vec<EpisodeFileSummary>,
     pub upload: Upload,
+    /// The runs bundled with the page, when no server answers.
+    pub shipped: Option<ShippedRuns>,
 }
 
 impl Catalog {
@@ -80,6 +94,14 @@ impl Catalog {
         self.server = Server::Connected;
         self.runs = list.runs;
         self.unreadable = list.unreadable;
+    }
+
+    /// No server: the bundled runs stand in.
+    pub fn set_shipped(&mut self, index: ShippedRuns) {
+        self.server = Server::Shipped;
+        self.runs = index.list.runs.clone();
+        self.unreadable = index.list.unreadable.clone();
+        self.shipped = Some(index);
     }
 
     /// Selects `run` (empty: none), forgetting the previous run's lists.
@@ -159,6 +181,7 @@ impl Catalog {
             Server::Connecting => "loading…".to_string(),
             Server::Connected => "connected to the lab server".to_string(),
             Server::Offline => "offline: demonstrations only".to_string(),
+            Server::Shipped => "no lab server: the runs shipped with the page (uploads, live curves and other runs need `trainer serve`)".to_string(),
         };
         if !self.unreadable.is_empty() {
             let n = self.unreadable.len();

@@ -7,8 +7,6 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Initializer, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation;
-use burn::tensor::module::interpolate;
-use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
 
 use super::nhwc;
 
@@ -72,7 +70,7 @@ impl Block {
 /// way; [`Fcn::forward`] picks by device.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ChannelOrder {
-    /// `[batch, channels, h, w]` through burn's `conv2d` and `interpolate`
+    /// `[batch, channels, h, w]` through burn's `conv2d` and [`upsample2`]
     /// (any device, e.g. a GPU).
     Nchw,
     /// `[batch, h, w, channels]` through the direct CPU kernels of
@@ -225,6 +223,17 @@ impl FcnConfig {
 }
 
 impl Fcn {
+    /// This network with every output starting at `q` instead of 0: the
+    /// output convolution's bias (its weights stay zero, so a fresh network
+    /// says `q` at every pixel). Weights only; checkpoints are unchanged.
+    pub fn with_initial_q(mut self, q: f32) -> Self {
+        let last = self.head.last_mut().expect("a stage has at least one block");
+        if let Some(bias) = last.c3.bias.take() {
+            last.c3.bias = Some(bias.map(|b| b.zeros_like().add_scalar(q)));
+        }
+        self
+    }
+
     /// `x`: `[batch, in_channels, H, W]` → Q values `[batch, H, W]`. On the
     /// CPU (Flex) the layers run channels-last ([`ChannelOrder::Nhwc`]), elsewhere
     /// channels-first.
@@ -271,10 +280,32 @@ impl Fcn {
     }
 }
 
-/// Bilinear ×2, half-pixel mapping (PyTorch's `align_corners=False`).
-fn upsample2(x: Tensor<4>) -> Tensor<4> {
-    let [_, _, h, w] = x.dims();
-    let options =
-        InterpolateOptions::new(InterpolateMode::Bilinear).with_align_corners(false).with_output_size([2 * h, 2 * w]);
-    interpolate(x, options)
+/// Bilinear ×2, half-pixel mapping (PyTorch's `align_corners=False`, burn's
+/// `interpolate`), written in slices, sums and reshapes, whose gradients
+/// every backend has: burn-cubecl 0.22 has no backward for `interpolate`'s
+/// bilinear mode, so a GPU could run the network but not train it.
+pub fn upsample2(x: Tensor<4>) -> Tensor<4> {
+    upsample_axis(upsample_axis(x, 2), 3)
+}
+
+/// ×2 along `axis` (2: rows, 3: columns): output `2i` is `¾·x[i] + ¼·x[i−1]`
+/// and `2i+1` is `¾·x[i] + ¼·x[i+1]`, the edges repeated (clamped).
+fn upsample_axis(x: Tensor<4>, axis: usize) -> Tensor<4> {
+    let dims = x.dims();
+    let n = dims[axis];
+    let (first, last) = (x.clone().narrow(axis, 0, 1), x.clone().narrow(axis, n - 1, 1));
+    let (before, after) = if n == 1 {
+        (first, last)
+    } else {
+        (
+            Tensor::cat(vec![first, x.clone().narrow(axis, 0, n - 1)], axis),
+            Tensor::cat(vec![x.clone().narrow(axis, 1, n - 1), last], axis),
+        )
+    };
+    let even = x.clone().mul_scalar(0.75) + before.mul_scalar(0.25);
+    let odd = x.mul_scalar(0.75) + after.mul_scalar(0.25);
+    let mut out = dims;
+    out[axis] = 2 * n;
+    // `[.., n, 2, ..]` interleaves even and odd.
+    Tensor::stack::<5>(vec![even, odd], axis + 1).reshape(out)
 }

@@ -93,6 +93,11 @@ impl PickPlaceNet {
         Self { pick: config.init(device), place: config.init(device) }
     }
 
+    /// Both heatmaps starting at `q` at every pixel ([`Fcn::with_initial_q`]).
+    pub fn with_initial_q(self, q: f32) -> Self {
+        Self { pick: self.pick.with_initial_q(q), place: self.place.with_initial_q(q) }
+    }
+
     /// `x`: `[batch, C, H, W]` → (pick, place) Q values, each `[batch, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> (Tensor<3>, Tensor<3>) {
         (self.pick.forward(x.clone()), self.place.forward(x))
@@ -209,6 +214,18 @@ mod tests {
                 let v = q.into_data().try_into_vec::<f32>().expect("f32");
                 assert!(v.iter().all(|&q| q == 0.0), "skips {skips}: a fresh Q map should be exactly 0");
             }
+        }
+    }
+
+    #[test]
+    fn a_fresh_network_can_start_at_any_q() {
+        let device = Device::flex();
+        let net = PickPlaceNet::new(&NetPreset::Cpu.fcn(5), &device).with_initial_q(-0.25);
+        let x = Tensor::<4>::random([2, 5, 32, 64], burn::tensor::Distribution::Default, &device);
+        let (pick, place) = net.forward(x);
+        for q in [pick, place] {
+            let v = q.into_data().try_into_vec::<f32>().expect("f32");
+            assert!(v.iter().all(|&q| q == -0.25), "every pixel at the initial Q");
         }
     }
 

@@ -26,12 +26,16 @@ pub struct Args {
     /// Success level of the table's "first reached" column.
     #[arg(long, default_value_t = 0.9)]
     level: f64,
+    /// The table counts the runs whose every evaluation after first
+    /// reaching `--level` stayed at or above this.
+    #[arg(long, default_value_t = 0.8)]
+    hold: f64,
 }
 
 pub fn run(args: Args) -> Result<()> {
     let curves = load(&args.runs)?;
     let summary = summarise(&curves, args.level);
-    print!("{}", table(&summary));
+    print!("{}", table(&summary, args.hold));
     let sweep = (args.runs.len() == 1).then(|| SweepDir::open(&args.runs[0]).ok()).flatten();
     let out = match (&args.out, &sweep) {
         (Some(out), _) => out.clone(),
@@ -46,20 +50,30 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 /// The markdown table of a summary.
-fn table(summary: &Summary) -> String {
-    let level = 100.0 * summary.level;
+fn table(summary: &Summary, hold: f64) -> String {
+    let (level, hold_pct) = (100.0 * summary.level, 100.0 * hold);
     let mut out = format!(
-        "| runs | seeds | final success (mean) | first batch step at ≥{level:.0}% (per seed) |\n|---|---|---|---|\n"
+        "| runs | seeds | final success (mean) | first batch step at ≥{level:.0}% (per seed) | lowest after it (per seed) | held ≥{hold_pct:.0}% |\n|---|---|---|---|---|---|\n"
     );
     for g in &summary.groups {
         let firsts: Vec<String> =
             g.first_at_level.iter().map(|f| f.map_or("never".to_string(), |s| s.to_string())).collect();
+        let reached = g.first_at_level.iter().filter(|f| f.is_some()).count();
+        let lowest: Vec<String> =
+            g.lowest_after_level.iter().map(|l| l.map_or("-".to_string(), |v| format!("{:.0}%", 100.0 * v))).collect();
+        let held = g
+            .first_at_level
+            .iter()
+            .zip(&g.lowest_after_level)
+            .filter(|(f, l)| f.is_some() && l.is_none_or(|v| v >= hold))
+            .count();
         out.push_str(&format!(
-            "| {} | {} | {:.0}% | {} |\n",
+            "| {} | {} | {:.0}% | {} | {} | {held} of {reached} |\n",
             g.label,
             g.seeds.len(),
             100.0 * g.final_mean,
-            firsts.join(", ")
+            firsts.join(", "),
+            lowest.join(", ")
         ));
     }
     out

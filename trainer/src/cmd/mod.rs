@@ -5,6 +5,7 @@ pub mod bench_net;
 pub mod compare;
 pub mod demos;
 pub mod heatmap;
+pub mod index;
 pub mod render;
 pub mod replay;
 pub mod rm;

@@ -1,7 +1,9 @@
 //! `config.json`: a run's [`TrainConfig`] with a `format` and a `version`.
 //! Version 1 files (written before either field existed) still read: a
 //! field a file lacks takes its command-line default, which is what the
-//! trainer that wrote it did before the field existed.
+//! trainer that wrote it did before the field existed, unless the default
+//! changed since: [`INTRODUCED`] gives such a field's value before its
+//! version.
 
 use std::path::Path;
 
@@ -15,7 +17,13 @@ use crate::files::write_atomic;
 /// The `format` field of every run config.
 pub const CONFIG_FORMAT: &str = "dqrm-run-config";
 /// The current version; readers accept every version up to it.
-pub const CONFIG_VERSION: u32 = 2;
+pub const CONFIG_VERSION: u32 = 3;
+
+/// Fields whose command-line default is not what a trainer did before
+/// they existed: (field, the version that introduced it, its value
+/// before). Version 3 added `initial_q` and `lr_warmup`; every earlier run
+/// started Q at 0 and Adam at the full rate.
+const INTRODUCED: &[(&str, u32, &str)] = &[("initial_q", 3, "0.0"), ("lr_warmup", 3, "0")];
 
 #[derive(Serialize)]
 struct ConfigFile<'a> {
@@ -57,6 +65,11 @@ pub fn from_value(mut value: Value) -> Result<TrainConfig> {
     let Value::Object(mut merged) = serde_json::to_value(TrainConfig::defaults(task))? else {
         unreachable!("a config serialises to an object")
     };
+    for &(field, since, before) in INTRODUCED {
+        if version < u64::from(since) {
+            merged.insert(field.to_string(), serde_json::from_str(before).expect("INTRODUCED holds JSON"));
+        }
+    }
     merged.extend(std::mem::take(fields));
     serde_json::from_value(Value::Object(merged)).context("not a valid run config")
 }
@@ -81,20 +94,30 @@ mod tests {
         config.seed = 7;
         config.skips = Some(false);
         let text = to_json(&config);
-        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 2"));
+        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 3"));
         assert_eq!(from_json(&text).expect("today's file"), config);
         // Version 1, before `skips` existed.
         let v1 = r#"{"task": "stack", "variant": "dqn_rs", "seed": 3, "lr": 0.001}"#;
         let read = from_json(v1).expect("a version 1 file");
         assert_eq!((read.seed, read.lr, read.skips), (3, 0.001, None));
         assert_eq!(read.batch_size, TrainConfig::defaults(TaskKind::Stack).batch_size);
+        // Versions 1 and 2 started every Q at 0, whatever today's default.
+        assert_eq!(read.initial_q, 0.0);
+        let v2 = r#"{"format": "dqrm-run-config", "version": 2, "task": "kitting"}"#;
+        let read = from_json(v2).expect("a version 2 file");
+        assert_eq!((read.initial_q, read.lr_warmup), (0.0, 0));
+        let v3 = r#"{"format": "dqrm-run-config", "version": 3, "task": "kitting"}"#;
+        assert_eq!(
+            from_json(v3).expect("a version 3 file").initial_q,
+            TrainConfig::defaults(TaskKind::Kitting).initial_q
+        );
     }
 
     #[test]
     fn foreign_newer_or_unknown_configs_are_clear_errors() {
         let err = |text: &str| format!("{:#}", from_json(text).expect_err("refused"));
         assert!(err(r#"{"format":"other","task":"stack"}"#).contains("is not \"dqrm-run-config\""));
-        assert!(err(r#"{"version":3,"task":"stack"}"#).contains("newer than this trainer"));
+        assert!(err(r#"{"version":4,"task":"stack"}"#).contains("newer than this trainer"));
         assert!(err(r#"{"task":"stack","warp_drive":true}"#).contains("warp_drive"));
         assert!(err(r#"{"seed":1}"#).contains("no task"));
     }

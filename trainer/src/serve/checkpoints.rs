@@ -51,11 +51,16 @@ pub fn list_in(run: &RunDir) -> anyhow::Result<Vec<CheckpointSummary>> {
 async fn list(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> ApiResult<Json<CheckpointList>> {
     blocking(move || {
         let run = open_run(&lab, &name)?;
-        let checkpoints = list_in(&run)?;
-        let latest = run.latest_name().ok().flatten();
-        Ok(Json(CheckpointList { checkpoints, latest }))
+        Ok(Json(checkpoint_list(&run)?))
     })
     .await
+}
+
+/// `GET /api/runs/{run}/checkpoints`' answer for an opened run.
+pub fn checkpoint_list(run: &RunDir) -> anyhow::Result<CheckpointList> {
+    let checkpoints = list_in(run)?;
+    let latest = run.latest_name().ok().flatten();
+    Ok(CheckpointList { checkpoints, latest })
 }
 
 async fn download(

@@ -14,6 +14,7 @@ mod limits;
 mod metrics;
 mod runs;
 mod scrub;
+pub mod shipped;
 mod stall;
 mod web;
 

@@ -54,7 +54,7 @@ async fn list(State(lab): State<Arc<Lab>>) -> ApiResult<Json<RunList>> {
     .await
 }
 
-fn summary(run: &RunDir, name: &str, config: &TrainConfig) -> anyhow::Result<RunSummary> {
+pub fn summary(run: &RunDir, name: &str, config: &TrainConfig) -> anyhow::Result<RunSummary> {
     let checkpoints = run.list_checkpoints()?;
     let latest = run.latest_name().ok().flatten();
     let latest_batch_steps =
@@ -75,12 +75,17 @@ fn summary(run: &RunDir, name: &str, config: &TrainConfig) -> anyhow::Result<Run
 async fn detail(State(lab): State<Arc<Lab>>, ApiPath(name): ApiPath<String>) -> ApiResult<Json<RunDetail>> {
     blocking(move || {
         let run = open_run(&lab, &name)?;
-        let config = run.read_config().map_err(|e| Failure::corrupt(format!("{CONFIG_FILE}: {}", e.root_cause())))?;
-        let summary = summary(&run, &name, &config)?;
-        let config = serde_json::to_value(&config).map_err(Failure::internal)?;
-        Ok(Json(RunDetail { summary, config }))
+        detail_of(&run, &name).map(Json)
     })
     .await
+}
+
+/// `GET /api/runs/{run}`'s answer for an opened run.
+pub fn detail_of(run: &RunDir, name: &str) -> ApiResult<RunDetail> {
+    let config = run.read_config().map_err(|e| Failure::corrupt(format!("{CONFIG_FILE}: {}", e.root_cause())))?;
+    let summary = summary(run, name, &config)?;
+    let config = serde_json::to_value(&config).map_err(Failure::internal)?;
+    Ok(RunDetail { summary, config })
 }
 
 /// `rm.json` as the trainer wrote it (its format is `dqrm_shared::rm`'s).

@@ -79,7 +79,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
     };
     let spec = PolicySpec::new(config.task, config.variant, input, rm, config.mask_invalid)?;
     let net_config = config.fcn(input.channels());
-    let mut net = PickPlaceNet::new(&net_config, &train_device);
+    let mut net = PickPlaceNet::new(&net_config, &train_device).with_initial_q(config.initial_q);
     let mut optimizer = crate::train::adam::optimizer();
     let mut target = (config.target_update_every > 0).then(|| net.valid());
     let mut agent = Agent { spec, net: net.valid(), device: device.clone() };
@@ -114,7 +114,12 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
         run.rewind_metrics(progress.batch_steps, progress.episodes)?;
         eprintln!("resuming at batch step {} (episode {})", progress.batch_steps, progress.episodes);
     }
-    let step_config = StepConfig { gamma: config.gamma, lr: config.lr, huber_delta: config.huber_delta };
+    let step_config = StepConfig {
+        gamma: config.gamma,
+        lr: config.lr,
+        huber_delta: config.huber_delta,
+        mask_invalid: config.mask_invalid,
+    };
     let mut env = Env::new(env_config, explore_seed(0));
     let pb = bar(config.batch_steps, "train");
     pb.set_position(progress.batch_steps);
@@ -143,6 +148,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
                 let batch =
                     encode_batch(&agent, &sample_even(&demo_buffer, &explore_buffer, config.batch_size, &mut rng));
                 let stats;
+                let step_config = StepConfig { lr: config.lr_at(progress.batch_steps), ..step_config };
                 (net, stats) = train_step(net, target.as_ref(), &mut optimizer, &batch, step_config);
                 progress.batch_steps += 1;
                 agent.net = net.valid();
@@ -357,6 +363,7 @@ fn encode_batch(agent: &Agent, sample: &[&Transition]) -> Batch {
         pixels: sample.iter().map(|t| res.index(t.action.u, t.action.v)).collect(),
         rewards: sample.iter().map(|t| t.reward).collect(),
         dones: sample.iter().map(|t| t.terminal).collect(),
+        next_holding: sample.iter().map(|t| t.next_held.is_some()).collect(),
         shape: [input.channels(), res.height as usize, res.width as usize],
     }
 }

@@ -18,6 +18,9 @@ pub struct Batch {
     pub pixels: Vec<usize>,
     pub rewards: Vec<f32>,
     pub dones: Vec<bool>,
+    /// Whether the gripper holds a block in each next state (what masking
+    /// invalid primitives in the targets needs).
+    pub next_holding: Vec<bool>,
     /// `[C, H, W]`.
     pub shape: [usize; 3],
 }
@@ -48,16 +51,28 @@ pub struct StepConfig {
     pub gamma: f32,
     pub lr: f64,
     pub huber_delta: f32,
+    /// The targets' max only over the primitive valid in the next state
+    /// (`TrainConfig::mask_invalid`, which also masks the acting policy).
+    pub mask_invalid: bool,
 }
 
-/// The max over both heatmaps of each next state, without gradients, from
-/// `target` (the online network when there is no target network).
-pub fn max_next_q(target: &PickPlaceNet, batch: &Batch, device: &Device) -> Vec<f32> {
+/// The max over both heatmaps of each next state (with `mask_invalid`, over
+/// the heatmap of the primitive valid there: pick with an empty gripper,
+/// place while holding), without gradients, from `target` (the online
+/// network when there is no target network).
+pub fn max_next_q(target: &PickPlaceNet, batch: &Batch, mask_invalid: bool, device: &Device) -> Vec<f32> {
     let next = input_tensor(&batch.next_states, batch.len(), batch.shape, device);
     let (pick, place) = target.forward(next);
-    let b = batch.len();
-    let flat = Tensor::cat(vec![pick.reshape([b as i32, -1]), place.reshape([b as i32, -1])], 1);
-    flat.max_dim(1).into_data().try_into_vec::<f32>().expect("f32 Q values")
+    let b = batch.len() as i32;
+    let row_max = |q: Tensor<3>| q.reshape([b, -1]).max_dim(1).into_data().try_into_vec::<f32>().expect("f32 Q values");
+    let (pick, place) = (row_max(pick), row_max(place));
+    (0..batch.len())
+        .map(|i| match (mask_invalid, batch.next_holding[i]) {
+            (false, _) => pick[i].max(place[i]),
+            (true, false) => pick[i],
+            (true, true) => place[i],
+        })
+        .collect()
 }
 
 /// One Adam step on `net` (on an autodiff device); returns the updated
@@ -83,8 +98,8 @@ fn update(
     let device = net.pick.devices()[0].clone();
     // Targets, no gradients.
     let max_next = match target {
-        Some(t) => max_next_q(t, batch, &device.clone().without_autodiff()),
-        None => max_next_q(&net.valid(), batch, &device.clone().without_autodiff()),
+        Some(t) => max_next_q(t, batch, config.mask_invalid, &device.clone().without_autodiff()),
+        None => max_next_q(&net.valid(), batch, config.mask_invalid, &device.clone().without_autodiff()),
     };
     let targets = td_targets(&batch.rewards, &batch.dones, &max_next, config.gamma);
 
@@ -178,7 +193,7 @@ mod tests {
         let device = Device::flex().autodiff();
         let mut net = PickPlaceNet::new(&dqrm_shared::net::FcnConfig::new(4).with_base(4), &device);
         let mut optimizer = crate::train::adam::optimizer();
-        let config = StepConfig { gamma: 0.7, lr: 0.05, huber_delta: 1.0 };
+        let config = StepConfig { gamma: 0.7, lr: 0.05, huber_delta: 1.0, mask_invalid: false };
         let pixels = batch.shape[1] * batch.shape[2];
         for round in 0..4 {
             let pushed = Batch {
@@ -190,6 +205,7 @@ mod tests {
                 pixels: (0..batch.len()).map(|i| (i * 37 + round * 11) % pixels).collect(),
                 rewards: (0..batch.len()).map(|i| if (i + round) % 3 == 0 { 1.0 } else { -1.0 }).collect(),
                 dones: vec![true; batch.len()],
+                next_holding: vec![false; batch.len()],
                 shape: batch.shape,
             };
             net = train_step(net, None, &mut optimizer, &pushed, config).0;
@@ -211,10 +227,11 @@ mod tests {
             pixels: vec![0; n],
             rewards: vec![0.5, -0.1, 0.0, 0.2, -0.3],
             dones: vec![true, false, false, true, false],
+            next_holding: vec![false, true, false, true, true],
             shape,
         };
         let net = trained_net(&batch);
-        let max_next = max_next_q(&net, &batch, &device);
+        let max_next = max_next_q(&net, &batch, false, &device);
         // A wrong max (of one heatmap, a min, a mean) or γ must show.
         assert!(max_next.iter().all(|m| m.abs() > 1e-3), "the network's outputs are not zero: {max_next:?}");
         let targets = td_targets(&batch.rewards, &batch.dones, &max_next, 0.7);
@@ -226,5 +243,15 @@ mod tests {
             let expected = naive_target(batch.rewards[i], batch.dones[i], &all, 0.7);
             assert!((targets[i] - expected).abs() < 1e-5, "sample {i}: {} vs {expected}", targets[i]);
         }
+        // Masked: the max of the one heatmap valid in each next state.
+        let masked = max_next_q(&net, &batch, true, &device);
+        for i in 0..n {
+            let x = input_tensor(&next_states[i * per..(i + 1) * per], 1, shape, &device);
+            let (p, q) = net.forward(x);
+            let valid = if batch.next_holding[i] { q } else { p };
+            let want = valid.into_data().try_into_vec::<f32>().expect("f32").into_iter().fold(f32::MIN, f32::max);
+            assert_eq!(masked[i], want, "sample {i}, holding {}", batch.next_holding[i]);
+        }
+        assert_ne!(masked, max_next, "the two heatmaps' maxima differ somewhere");
     }
 }

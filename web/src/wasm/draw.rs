@@ -76,7 +76,7 @@ fn readouts(app: &App) {
             "Replaying a recorded episode: use the timeline, or 'live scene' to act."
         },
     );
-    dom::set_disabled("upload", app.upload().is_none());
+    dom::set_disabled("upload", app.upload().is_none() || !app.catalog.server.takes_uploads());
     dom::set_text(
         "train-cmd",
         &format!("trainer train --task {} --variant dqrm --demos-from demos --seed 0", config.task.name()),

@@ -7,8 +7,12 @@
 
 use std::future::Future;
 
-use dqrm_shared::api::{CheckpointList, DemoCreated, EpisodeFile, EpisodeFileList, MetricsPage, RunDetail, RunList};
-use dqrm_shared::metrics::MetricRecord;
+use dqrm_shared::api::{
+    CheckpointList, DemoCreated, EpisodeFile, EpisodeFileList, MetricsPage, RunDetail, RunList, ShippedRuns,
+    SHIPPED_DIR, SHIPPED_INDEX,
+};
+use dqrm_shared::episode::parse_jsonl;
+use dqrm_shared::metrics::{parse_complete_lines, MetricRecord};
 use dqrm_shared::net::checkpoint::{CheckpointMeta, META_FILE, WEIGHTS_FILE};
 use dqrm_shared::rm::RewardMachine;
 use wasm_bindgen::closure::Closure;
@@ -38,18 +42,43 @@ fn text<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
-/// The runs and the demonstrations, at start.
+/// The runs and the demonstrations, at start; with no server, the runs
+/// shipped with the page.
 pub async fn load_lists(lab: &Shared) {
-    match get_json::<RunList>("/api/runs").await {
-        Ok(list) => lab.change(Dirty::LISTS, |app| app.catalog.set_runs(list)),
+    let error = match get_json::<RunList>("/api/runs").await {
+        Ok(list) => {
+            lab.change(Dirty::LISTS, |app| app.catalog.set_runs(list));
+            if let Err(e) = load_demos(lab).await {
+                dom::show_error(&e);
+            }
+            return;
+        }
+        Err(e) => e.to_string(),
+    };
+    let index = format!("{SHIPPED_DIR}/{SHIPPED_INDEX}");
+    match get_text(&index).await.map_err(text).and_then(|t| ShippedRuns::from_json(&t)) {
+        Ok(shipped) => lab.change(Dirty::LISTS, |app| app.catalog.set_shipped(shipped)),
         Err(e) => {
             lab.change(Dirty::LISTS, |app| app.catalog.server = Server::Offline);
-            dom::show_error(&e.to_string());
+            dom::show_error(&format!("{error}; and no shipped runs: {e}"));
         }
     }
-    if let Err(e) = load_demos(lab).await {
-        dom::show_error(&e);
+}
+
+/// The bundled runs' index, when the page works without a server.
+fn shipped(lab: &Lab) -> Option<ShippedRuns> {
+    lab.app.borrow().catalog.shipped.clone()
+}
+
+/// A run's checkpoints and episode files: from the server, or the index.
+async fn run_lists(lab: &Lab, run: &str) -> Result<(CheckpointList, EpisodeFileList), String> {
+    if let Some(index) = shipped(lab) {
+        let r = index.run(run).ok_or_else(|| format!("no shipped run named {run:?}"))?;
+        return Ok((r.checkpoints.clone(), r.episodes.clone()));
     }
+    let list = get_json(&format!("/api/runs/{}/checkpoints", seg(run))).await.map_err(text)?;
+    let files = get_json(&format!("/api/runs/{}/episodes", seg(run))).await.map_err(text)?;
+    Ok((list, files))
 }
 
 /// `#run` changed: its checkpoints (the latest loads), its episode files,
@@ -65,8 +94,7 @@ pub fn select_run(lab: &Shared) {
     }
     let lab = lab.clone();
     spawn(async move {
-        let list: CheckpointList = get_json(&format!("/api/runs/{}/checkpoints", seg(&run))).await.map_err(text)?;
-        let files: EpisodeFileList = get_json(&format!("/api/runs/{}/episodes", seg(&run))).await.map_err(text)?;
+        let (list, files) = run_lists(&lab, &run).await?;
         let checkpoint = lab.change(Dirty::LISTS, |app| {
             let catalog = &mut app.catalog;
             (catalog.run == run).then(|| {
@@ -100,7 +128,11 @@ async fn load_checkpoint(lab: &Lab, run: String, name: String) -> Result<(), Str
         return Ok(());
     }
     let Some(infer) = lab.infer.as_ref() else { return Err("the inference worker is not running".into()) };
-    let base = format!("/api/runs/{}/checkpoints/{}", seg(&run), seg(&name));
+    let index = shipped(lab);
+    let base = match &index {
+        Some(_) => ShippedRuns::path(&run, &format!("checkpoints/{name}")),
+        None => format!("/api/runs/{}/checkpoints/{}", seg(&run), seg(&name)),
+    };
     let meta_json = get_text(&format!("{base}/{META_FILE}")).await.map_err(text)?;
     let what = format!("checkpoint {run}/{name}");
     let incompatible = |e: String| format!("{what} is incompatible with this build: {e}");
@@ -108,9 +140,15 @@ async fn load_checkpoint(lab: &Lab, run: String, name: String) -> Result<(), Str
     let older = if meta.is_complete() {
         None
     } else {
-        let rm_json = get_text(&format!("/api/runs/{}/rm", seg(&run))).await.map_err(text)?;
+        let (rm_json, detail) = match index.as_ref().and_then(|i| i.run(&run)) {
+            Some(r) => (get_text(&ShippedRuns::path(&run, "rm.json")).await.map_err(text)?, r.detail.clone()),
+            None => {
+                let rm_json = get_text(&format!("/api/runs/{}/rm", seg(&run))).await.map_err(text)?;
+                let detail: RunDetail = get_json(&format!("/api/runs/{}", seg(&run))).await.map_err(text)?;
+                (rm_json, detail)
+            }
+        };
         let rm = RewardMachine::from_json(&rm_json).map_err(|e| incompatible(e.to_string()))?;
-        let detail: RunDetail = get_json(&format!("/api/runs/{}", seg(&run))).await.map_err(text)?;
         let mask_invalid = detail.config.get("mask_invalid").and_then(|v| v.as_bool()).unwrap_or(false);
         Some((rm, mask_invalid))
     };
@@ -140,8 +178,7 @@ pub fn select_episode_file(lab: &Shared) {
     }
     let lab = lab.clone();
     spawn(async move {
-        let file: EpisodeFile =
-            get_json(&format!("/api/runs/{}/episodes/{}", seg(&run), seg(&name))).await.map_err(text)?;
+        let file = episode_file(&lab, &run, &name).await?;
         let current = lab.change(Dirty::LISTS, |app| {
             let catalog = &mut app.catalog;
             let current = (catalog.run.as_str(), catalog.episode_file.as_str()) == (&run, &name);
@@ -155,6 +192,17 @@ pub fn select_episode_file(lab: &Shared) {
         }
         Ok(())
     });
+}
+
+/// A run's episode file: from the server, or the bundled file itself.
+async fn episode_file(lab: &Lab, run: &str, name: &str) -> Result<EpisodeFile, String> {
+    if shipped(lab).is_none() {
+        return get_json(&format!("/api/runs/{}/episodes/{}", seg(run), seg(name))).await.map_err(text);
+    }
+    let path = ShippedRuns::path(run, &format!("episodes/{name}.jsonl"));
+    let text = get_text(&path).await.map_err(text)?;
+    let episodes = parse_jsonl(&text).map_err(|e| format!("{path}: {e}"))?;
+    Ok(EpisodeFile { name: name.to_string(), episodes })
 }
 
 /// `#episode-index` changed.
@@ -181,8 +229,25 @@ fn open_episode(lab: &Lab) {
     });
 }
 
-/// Every record so far, then the live stream from there.
+/// A bundled run's whole `metrics.jsonl` (it no longer grows).
+async fn load_shipped_metrics(lab: &Shared, run: &str) -> Result<(), String> {
+    let path = ShippedRuns::path(run, "metrics.jsonl");
+    let text = get_text(&path).await.map_err(text)?;
+    let records = parse_complete_lines(&text);
+    lab.change(Dirty::CHARTS, |app| {
+        if app.catalog.run == run {
+            records.iter().for_each(|r| app.catalog.curves.add(r));
+        }
+    });
+    Ok(())
+}
+
+/// Every record so far, then the live stream from there (the records of a
+/// bundled run, without a server).
 async fn load_metrics(lab: &Shared, run: &str) -> Result<(), String> {
+    if shipped(lab).is_some() {
+        return load_shipped_metrics(lab, run).await;
+    }
     let mut since = 0;
     loop {
         let page: MetricsPage =
@@ -242,6 +307,9 @@ async fn load_demos(lab: &Lab) -> Result<(), String> {
 pub fn upload(lab: &Shared) {
     let lab = lab.clone();
     spawn(async move {
+        if !lab.app.borrow().catalog.server.takes_uploads() {
+            return Err("no lab server stores demonstrations here: start one with `bash scripts/lab.sh`".into());
+        }
         let body =
             lab.app.borrow().upload().ok_or("reach the goal first: only successful episodes are demonstrations")?;
         lab.change(Dirty::LISTS, |app| app.catalog.upload = Upload::Sending);
