@@ -66,14 +66,16 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = PAPER_GAMMA)]
     pub gamma: f32,
     /// Adam learning rate. The paper's 1e-5 is for ResNet43 at 320×160;
-    /// the CPU preset's default was chosen by measurement (docs/RESULTS.md).
-    #[arg(long, default_value_t = 3e-3)]
+    /// the CPU preset's default was chosen by measurement (docs/RESULTS.md,
+    /// "Learning that holds": 3e-3 until 2026-12-17, then 1e-3 with a
+    /// warm-up, which held its success on more seeds).
+    #[arg(long, default_value_t = 1e-3)]
     pub lr: f64,
     /// Batch updates over which the learning rate rises linearly from
     /// `lr / warmup` to `lr`; 0 (the paper, and this trainer before
     /// 2026-12-17) starts at `lr`. Adam's first steps move every weight by
     /// about `lr` whatever the gradient's size.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 10)]
     #[serde(default)]
     pub lr_warmup: u64,
     /// Batch size (the paper: 64), half from each buffer.
@@ -105,14 +107,15 @@ pub struct TrainConfig {
     /// online network.
     #[arg(long, default_value_t = 0)]
     pub target_update_every: u64,
-    /// Q of every pixel in a fresh network (the output layer's bias; its
-    /// weights start at zero). The paper is silent; 0 was this trainer's
-    /// choice before 2026-12-17. Under the shaping Q* = 0 for optimal
-    /// actions, so at 0 every untried pixel ties with the optimum and a
-    /// greedy policy that had learned drifts onto untried pixels (image
-    /// edges, empty table); below 0 only what training raised wins
-    /// (docs/RESULTS.md, "Learning that holds").
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    /// Q of every pixel in a fresh network: the output layer's bias (its
+    /// weights start at zero), which, when not 0, stays fixed there (not
+    /// trained). The paper is silent; before 2026-12-17 it was 0 and
+    /// trained. Under the shaping Q* = 0 for optimal actions, so at 0 every
+    /// untried pixel ties with the optimum and a greedy policy that had
+    /// learned drifts onto untried pixels (image edges, empty table); below
+    /// 0 only what training raised wins (docs/RESULTS.md, "Learning that
+    /// holds").
+    #[arg(long, default_value_t = -0.1, allow_negative_numbers = true)]
     #[serde(default)]
     pub initial_q: f32,
     /// δ of the Huber loss.
@@ -123,8 +126,11 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = false)]
     pub counterfactual: bool,
     /// Mask invalid primitives (pick while holding, place with nothing held)
-    /// in greedy and random actions; off by default, as in the paper.
-    #[arg(long, default_value_t = false)]
+    /// in greedy and random actions and in the TD targets' max, true or
+    /// false. The paper does not (false); a suction gripper knows whether it
+    /// holds something, and unmasked policies that had learned fell into
+    /// loops of invalid primitives (docs/RESULTS.md, "Learning that holds").
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub mask_invalid: bool,
     /// Device: flex (pure-Rust CPU) or wgpu (GPU, needs `--features gpu`).
     #[arg(long, default_value = "flex")]

@@ -39,7 +39,12 @@ pub fn rm_svg(rm: &RewardMachine, current: Option<RmState>) -> String {
     let (w, h) = (2.0 * PAD + cols as f32 * COL_W, 2.0 * PAD + rows as f32 * ROW_H + 18.0);
     let xy = |i: usize| (PAD + pos[i].0 as f32 * COL_W, PAD + pos[i].1 as f32 * ROW_H);
     let mut s = String::new();
-    let _ = write!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {w} {h}" class="rm" role="img">"#);
+    // Drawn at its own size (11 px labels), never shrunk to the panel: the
+    // panel scrolls sideways instead (kitting's 7 columns are 1.2k px).
+    let _ = write!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {w} {h}" width="{w}" height="{h}" class="rm" role="img">"#
+    );
     s.push_str(r#"<defs><marker id="arrow" viewBox="0 0 10 10" refX="10" refY="5" markerWidth="6" markerHeight="6" orient="auto"><path d="M0,0L10,5L0,10z"/></marker></defs>"#);
     for &(a, b) in &rm.graph.edges {
         let ((ax, ay), (bx, by)) = (xy(a), xy(b));

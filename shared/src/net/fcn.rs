@@ -223,13 +223,16 @@ impl FcnConfig {
 }
 
 impl Fcn {
-    /// This network with every output starting at `q` instead of 0: the
-    /// output convolution's bias (its weights stay zero, so a fresh network
-    /// says `q` at every pixel). Weights only; checkpoints are unchanged.
-    pub fn with_initial_q(mut self, q: f32) -> Self {
+    /// This network with the output convolution's bias fixed at `q`: set to
+    /// it and not trained (its weights start at zero, so a fresh network
+    /// says `q` at every pixel, and `q` stays the level every pixel sits at
+    /// until training raises or lowers it). Applied again to a loaded
+    /// network, it leaves the values as they are and freezes the bias
+    /// again. Checkpoints are unchanged.
+    pub fn with_fixed_output_bias(mut self, q: f32) -> Self {
         let last = self.head.last_mut().expect("a stage has at least one block");
         if let Some(bias) = last.c3.bias.take() {
-            last.c3.bias = Some(bias.map(|b| b.zeros_like().add_scalar(q)));
+            last.c3.bias = Some(bias.map(|b| b.zeros_like().add_scalar(q)).set_require_grad(false));
         }
         self
     }

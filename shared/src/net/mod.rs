@@ -93,9 +93,10 @@ impl PickPlaceNet {
         Self { pick: config.init(device), place: config.init(device) }
     }
 
-    /// Both heatmaps starting at `q` at every pixel ([`Fcn::with_initial_q`]).
-    pub fn with_initial_q(self, q: f32) -> Self {
-        Self { pick: self.pick.with_initial_q(q), place: self.place.with_initial_q(q) }
+    /// Both heatmaps with their output bias fixed at `q`
+    /// ([`Fcn::with_fixed_output_bias`]).
+    pub fn with_fixed_output_bias(self, q: f32) -> Self {
+        Self { pick: self.pick.with_fixed_output_bias(q), place: self.place.with_fixed_output_bias(q) }
     }
 
     /// `x`: `[batch, C, H, W]` → (pick, place) Q values, each `[batch, H, W]`.
@@ -220,7 +221,7 @@ mod tests {
     #[test]
     fn a_fresh_network_can_start_at_any_q() {
         let device = Device::flex();
-        let net = PickPlaceNet::new(&NetPreset::Cpu.fcn(5), &device).with_initial_q(-0.25);
+        let net = PickPlaceNet::new(&NetPreset::Cpu.fcn(5), &device).with_fixed_output_bias(-0.25);
         let x = Tensor::<4>::random([2, 5, 32, 64], burn::tensor::Distribution::Default, &device);
         let (pick, place) = net.forward(x);
         for q in [pick, place] {

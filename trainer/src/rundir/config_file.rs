@@ -19,11 +19,13 @@ pub const CONFIG_FORMAT: &str = "dqrm-run-config";
 /// The current version; readers accept every version up to it.
 pub const CONFIG_VERSION: u32 = 3;
 
-/// Fields whose command-line default is not what a trainer did before
-/// they existed: (field, the version that introduced it, its value
-/// before). Version 3 added `initial_q` and `lr_warmup`; every earlier run
-/// started Q at 0 and Adam at the full rate.
-const INTRODUCED: &[(&str, u32, &str)] = &[("initial_q", 3, "0.0"), ("lr_warmup", 3, "0")];
+/// Fields whose command-line default is not what a trainer of an earlier
+/// version did when a file lacks them: (field, the version whose default
+/// is today's, the value before, as JSON). Version 3 added `initial_q` and
+/// `lr_warmup` (earlier runs started Q at 0 and Adam at the full rate) and
+/// changed the defaults of `mask_invalid` (was false) and `lr` (was 3e-3).
+const INTRODUCED: &[(&str, u32, &str)] =
+    &[("initial_q", 3, "0.0"), ("lr_warmup", 3, "0"), ("mask_invalid", 3, "false"), ("lr", 3, "0.003")];
 
 #[derive(Serialize)]
 struct ConfigFile<'a> {
@@ -105,7 +107,7 @@ mod tests {
         assert_eq!(read.initial_q, 0.0);
         let v2 = r#"{"format": "dqrm-run-config", "version": 2, "task": "kitting"}"#;
         let read = from_json(v2).expect("a version 2 file");
-        assert_eq!((read.initial_q, read.lr_warmup), (0.0, 0));
+        assert_eq!((read.initial_q, read.lr_warmup, read.mask_invalid, read.lr), (0.0, 0, false, 3e-3));
         let v3 = r#"{"format": "dqrm-run-config", "version": 3, "task": "kitting"}"#;
         assert_eq!(
             from_json(v3).expect("a version 3 file").initial_q,

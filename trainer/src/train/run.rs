@@ -79,7 +79,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
     };
     let spec = PolicySpec::new(config.task, config.variant, input, rm, config.mask_invalid)?;
     let net_config = config.fcn(input.channels());
-    let mut net = PickPlaceNet::new(&net_config, &train_device).with_initial_q(config.initial_q);
+    let mut net = fixed_bias(PickPlaceNet::new(&net_config, &train_device), config.initial_q);
     let mut optimizer = crate::train::adam::optimizer();
     let mut target = (config.target_update_every > 0).then(|| net.valid());
     let mut agent = Agent { spec, net: net.valid(), device: device.clone() };
@@ -95,7 +95,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
     let mut progress = Progress::default();
     if resume {
         let r = load_latest(run, &train_device, optimizer, &net_config)?;
-        (net, optimizer, progress) = (r.net, r.optimizer, r.progress);
+        (net, optimizer, progress) = (fixed_bias(r.net, config.initial_q), r.optimizer, r.progress);
         agent.net = net.valid();
         // A checkpoint without target weights (an older trainer) starts the
         // target network from the loaded one, as resumes did before.
@@ -205,6 +205,15 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
         wall_s,
     })?;
     Ok(Summary { final_eval, progress, wall_s })
+}
+
+/// `net` with its output bias fixed at `initial_q` (`TrainConfig::initial_q`);
+/// at 0 the bias is trained, as before the field existed.
+fn fixed_bias(net: PickPlaceNet, initial_q: f32) -> PickPlaceNet {
+    if initial_q == 0.0 {
+        return net;
+    }
+    net.with_fixed_output_bias(initial_q)
 }
 
 /// The evaluation already logged at `p` (a run resumed from its final

@@ -9,7 +9,7 @@ use dqrm_shared::task::TaskKind;
 use web_sys::{MouseEvent, PointerEvent, WheelEvent};
 
 use super::dom;
-use super::state::{Lab, HEAT_SCALE, OBS_SCALE};
+use super::state::{heat_scale, obs_scale, Lab};
 use crate::app::Hover;
 use crate::dirty::Dirty;
 use crate::view::{OrbitCamera, Preset};
@@ -55,7 +55,8 @@ pub fn undo(lab: &Lab) {
 
 /// A click on the camera image: pick or place at its pixel.
 pub fn click_obs(lab: &Lab, e: &MouseEvent) {
-    let (u, v) = (e.offset_x().max(0) as u32 / OBS_SCALE, e.offset_y().max(0) as u32 / OBS_SCALE);
+    let scale = obs_scale(lab.app.borrow().timeline.env().config().resolution);
+    let (u, v) = (e.offset_x().max(0) as u32 / scale, e.offset_y().max(0) as u32 / scale);
     lab.update(|app, now| app.click(u, v, now));
 }
 
@@ -112,7 +113,8 @@ pub fn greedy_run(lab: &Lab) {
 
 /// The mouse over the pick or place heatmap.
 pub fn hover(lab: &Lab, map: Primitive, e: &MouseEvent) {
-    let (u, v) = (e.offset_x().max(0) as u32 / HEAT_SCALE, e.offset_y().max(0) as u32 / HEAT_SCALE);
+    let scale = heat_scale(lab.app.borrow().timeline.env().config().resolution);
+    let (u, v) = (e.offset_x().max(0) as u32 / scale, e.offset_y().max(0) as u32 / scale);
     lab.change(Dirty::READOUT, |app| app.hover = Some(Hover { map, u, v }));
 }
 

@@ -3,7 +3,7 @@
 //! ([`render_scene`]).
 
 use super::dom;
-use super::state::{Lab, HEAT_SCALE, OBS_SCALE};
+use super::state::{heat_scale, obs_scale, Lab};
 use crate::app::{App, Mode};
 use crate::dirty::Dirty;
 use crate::{chart, heat, rmview};
@@ -156,15 +156,16 @@ fn draw_obs(app: &App) {
     let frame = app.timeline.env().frame();
     let res = frame.resolution;
     let canvas = dom::canvas("obs");
-    let (w, h) = (res.width * OBS_SCALE, res.height * OBS_SCALE);
+    let scale = obs_scale(res);
+    let (w, h) = (res.width * scale, res.height * scale);
     if (canvas.width(), canvas.height()) != (w, h) {
         canvas.set_width(w);
         canvas.set_height(h);
     }
-    let _ = canvas.set_attribute("data-scale", &OBS_SCALE.to_string());
+    let _ = canvas.set_attribute("data-scale", &scale.to_string());
     let _ = dom::put_rgba(&canvas, &heat::rgba(&frame.rgb), res.width, res.height);
     if let Some((action, q)) = app.greedy() {
-        mark(&canvas, action.u, action.v, OBS_SCALE, &format!("greedy {:?} Q {q:.3}", action.primitive));
+        mark(&canvas, action.u, action.v, scale, &format!("greedy {:?} Q {q:.3}", action.primitive));
     }
 }
 
@@ -202,17 +203,18 @@ fn draw_heat(app: &App) {
     let res = h.heatmaps.resolution;
     let (pick, place) = (heat::range(&h.heatmaps.pick), heat::range(&h.heatmaps.place));
     let scale = (pick.min.min(place.min), pick.max.max(place.max));
+    let px = heat_scale(res);
     for (id, values, r) in [("pick-heat", &h.heatmaps.pick, pick), ("place-heat", &h.heatmaps.place, place)] {
         let canvas = dom::canvas(id);
-        canvas.set_width(res.width * HEAT_SCALE);
-        canvas.set_height(res.height * HEAT_SCALE);
+        canvas.set_width(res.width * px);
+        canvas.set_height(res.height * px);
         let _ = dom::put_rgba(&canvas, &heat::overlay(values, &frame.rgb, res, scale, 0.8), res.width, res.height);
         let w = res.width as usize;
-        mark(&canvas, (r.argmax % w) as u32, (r.argmax / w) as u32, HEAT_SCALE, "");
+        mark(&canvas, (r.argmax % w) as u32, (r.argmax / w) as u32, px, "");
         let _ = canvas.set_attribute("data-min", &format!("{}", r.min));
         let _ = canvas.set_attribute("data-max", &format!("{}", r.max));
         let _ = canvas.set_attribute("data-ms", &format!("{:.1}", h.ms));
-        let _ = canvas.set_attribute("data-scale", &HEAT_SCALE.to_string());
+        let _ = canvas.set_attribute("data-scale", &px.to_string());
         let _ = canvas.set_attribute("data-state", "ready");
     }
     dom::set_attr("pick-heat", "data-roundtrip-ms", &format!("{:.1}", h.roundtrip_ms));

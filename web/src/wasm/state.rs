@@ -12,11 +12,24 @@ use super::gpu::Gpu;
 use super::infer::Inference;
 use crate::app::App;
 use crate::dirty::Dirty;
+use dqrm_shared::camera::Resolution;
 
-/// CSS pixels per camera pixel on the clickable camera image.
-pub const OBS_SCALE: u32 = 8;
-/// CSS pixels per camera pixel on each heatmap.
-pub const HEAT_SCALE: u32 = 4;
+/// About how wide the clickable camera image is drawn, in CSS pixels.
+const OBS_WIDTH: u32 = 640;
+/// About how wide each heatmap is drawn.
+const HEAT_WIDTH: u32 = 320;
+
+/// CSS pixels per camera pixel on the clickable camera image: a whole
+/// number, so pixels stay square and clicks map exactly (10 at 64×32, 4 at
+/// 160×80, 2 at the paper's 320×160).
+pub fn obs_scale(res: Resolution) -> u32 {
+    (OBS_WIDTH / res.width).max(1)
+}
+
+/// CSS pixels per camera pixel on each heatmap (5, 2 and 1).
+pub fn heat_scale(res: Resolution) -> u32 {
+    (HEAT_WIDTH / res.width).max(1)
+}
 
 /// The page.
 pub struct Lab {
