@@ -40,6 +40,8 @@ enum Command {
     Compare(cmd::compare::Args),
     /// Draw a checkpoint's pick and place Q heatmaps for a scene (PNG).
     Heatmap(cmd::heatmap::Args),
+    /// The paper's figures from checkpoints (`figure heatmaps`).
+    Figure(cmd::figure::Args),
     /// Build and inspect reward machines.
     Rm(cmd::rm::Args),
     /// Benchmark the world (physics, rendering, episodes).
@@ -70,6 +72,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Eval(args) => cmd::train::eval(args),
         Command::Compare(args) => cmd::compare::run(args),
         Command::Heatmap(args) => cmd::heatmap::run(args),
+        Command::Figure(args) => cmd::figure::run(args),
         Command::Rm(args) => cmd::rm::run(args),
         Command::Bench(args) => cmd::bench::run(args),
         Command::Serve(args) => cmd::serve::run(args),

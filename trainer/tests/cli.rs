@@ -258,3 +258,29 @@ fn a_sweep_plans_runs_once_and_compares_over_seeds() {
     assert_eq!(summary["groups"][0]["curve"].as_array().map(Vec::len), Some(2), "evaluations at 2 and 4 batch steps");
     assert!(std::fs::read_to_string(sweep.join("success_vs_batch_steps.svg")).expect("figure").contains("<svg"));
 }
+
+/// The paper's heatmap figure: one row per state of the oracle's kitting
+/// episode (six steps, so six states before the goal), the observation and
+/// then two columns per checkpoint; checkpoints of different tasks are
+/// refused.
+#[test]
+fn figure_heatmaps_draws_a_row_per_state_and_two_columns_per_checkpoint() {
+    let dir = tmp_dir("figure-heatmaps");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let kitting = root.join("static/runs/kitting__dqrm__0__default");
+    let stack = root.join("static/runs/stack__dqrm__0__default");
+    let out = dir.join("fig.png");
+    let (k, s, o) = (kitting.to_str().expect("utf-8"), stack.to_str().expect("utf-8"), out.to_str().expect("utf-8"));
+    let run = trainer(&["figure", "heatmaps", "--checkpoints", k, k, "--seed", "0", "--scale", "2", "--out", o]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let printed = String::from_utf8_lossy(&run.stdout);
+    assert_eq!(printed.lines().filter(|l| l.starts_with("state ")).count(), 6, "{printed}");
+    // 5 panels of 64 × 32 with 4-pixel gaps, 6 rows, then × 2.
+    assert_eq!(png_size(&out), ((5 * 64 + 4 * 4) * 2, (6 * 32 + 5 * 4) * 2));
+    let mixed = trainer(&["figure", "heatmaps", "--checkpoints", k, s, "--out", o]);
+    assert!(
+        !mixed.status.success() && stderr(&mixed).contains("the first checkpoint is kitting"),
+        "{}",
+        stderr(&mixed)
+    );
+}

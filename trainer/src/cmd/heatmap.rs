@@ -8,7 +8,7 @@ use dqrm_shared::action::Action;
 use dqrm_shared::env::{Env, EnvConfig};
 use dqrm_shared::seeds::test_seed;
 
-use crate::image::{encode_rgb, heat_rgb};
+use crate::image::{encode_rgb, grid, heat_rgb, range};
 use crate::rundir::CheckpointDir;
 use crate::train::agent::Agent;
 
@@ -46,28 +46,13 @@ pub fn run(args: Args) -> Result<()> {
     let h = agent.heatmaps(&env);
     let (best, q) = h.greedy();
     let res = h.resolution;
-    let (w, ht) = (res.width as usize, res.height as usize);
-    let (lo, hi) = h.pick.iter().chain(&h.place).fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
     // Each map on its own range, so that its structure shows; the printed
     // ranges say how they compare.
-    let range = |m: &[f32]| m.iter().fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
     let ((pl, ph), (ql, qh)) = (range(&h.pick), range(&h.place));
-    let panels = [env.frame().rgb.clone(), heat_rgb(&h.pick, pl, ph), heat_rgb(&h.place, ql, qh)];
-    let gap = 4;
-    let total_w = 3 * w + 2 * gap;
-    let mut img = vec![255u8; total_w * ht * 3];
-    for (p, panel) in panels.iter().enumerate() {
-        for y in 0..ht {
-            let dst = (y * total_w + p * (w + gap)) * 3;
-            img[dst..dst + 3 * w].copy_from_slice(&panel[y * w * 3..(y + 1) * w * 3]);
-        }
-    }
-    let k = args.scale.max(1);
-    let big: Vec<u8> = (0..ht * k)
-        .flat_map(|y| (0..total_w * k).map(move |x| (y / k) * total_w + x / k))
-        .flat_map(|i| img[3 * i..3 * i + 3].to_vec())
-        .collect();
-    crate::files::write_atomic(&args.out, &encode_rgb((total_w * k) as u32, (ht * k) as u32, &big)?)?;
+    let (lo, hi) = (pl.min(ql), ph.max(qh));
+    let panels = vec![env.frame().rgb.clone(), heat_rgb(&h.pick, pl, ph), heat_rgb(&h.place, ql, qh)];
+    let (w, ht, img) = grid(&[panels], (res.width as usize, res.height as usize), 4, args.scale);
+    crate::files::write_atomic(&args.out, &encode_rgb(w, ht, &img)?)?;
     println!(
         "greedy {best:?} q {q:.4}; pick Q [{pl:.4}, {ph:.4}], place Q [{ql:.4}, {qh:.4}] (overall [{lo:.4}, {hi:.4}]); wrote {}",
         args.out.display()

@@ -4,6 +4,7 @@ pub mod bench;
 pub mod bench_net;
 pub mod compare;
 pub mod demos;
+pub mod figure;
 pub mod heatmap;
 pub mod index;
 pub mod render;

@@ -1,0 +1,103 @@
+//! `trainer figure`: the paper's figures from checkpoints. `heatmaps` is
+//! its heatmap figure: for the states of one oracle episode (the same
+//! states for every policy), a row of the observation and then each
+//! checkpoint's pick and place Q heatmaps, as one PNG.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+use dqrm_shared::env::{Env, EnvConfig};
+use dqrm_shared::seeds::test_seed;
+use dqrm_shared::task::OracleOrder;
+
+use crate::image::{encode_rgb, grid, heat_rgb, range};
+use crate::rundir::CheckpointDir;
+use crate::train::agent::Agent;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    figure: Figure,
+}
+
+#[derive(clap::Subcommand)]
+enum Figure {
+    /// The observation and the pick and place Q heatmaps of checkpoints
+    /// (e.g. a DQRM and a DQN(RS) of one task) side by side, one row per
+    /// state of the oracle's episode on a test seed.
+    Heatmaps(HeatmapArgs),
+}
+
+#[derive(clap::Args)]
+struct HeatmapArgs {
+    /// Checkpoint folders or run folders (their latest checkpoint), one
+    /// pair of columns each, in this order; same task and resolution.
+    #[arg(long, required = true, num_args = 1..)]
+    checkpoints: Vec<PathBuf>,
+    /// Test seed index of the episode's scene.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output PNG.
+    #[arg(long)]
+    out: PathBuf,
+    /// Enlarge each pixel to a square of this side.
+    #[arg(long, default_value_t = 4)]
+    scale: usize,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    match args.figure {
+        Figure::Heatmaps(args) => heatmaps(args),
+    }
+}
+
+fn heatmaps(args: HeatmapArgs) -> Result<()> {
+    let mut agents = vec![];
+    for path in &args.checkpoints {
+        agents.push(Agent::load(&CheckpointDir::resolve(path)?, burn::prelude::Device::flex())?);
+    }
+    let (task, res) = (agents[0].spec.task, agents[0].spec.input.resolution);
+    for (a, path) in agents.iter().zip(&args.checkpoints) {
+        if (a.spec.task, a.spec.input.resolution) != (task, res) {
+            bail!(
+                "{} is {} at {}; the first checkpoint is {task} at {res}",
+                path.display(),
+                a.spec.task,
+                a.spec.input.resolution
+            );
+        }
+    }
+    let seed = test_seed(args.seed);
+    let mut env = Env::new(EnvConfig::paper(task).with_resolution(res), seed);
+    let mut oracle = (task.spec().oracle)(OracleOrder::Fixed, seed);
+    let mut rows = vec![];
+    while !env.is_done() {
+        let mut row = vec![env.frame().rgb.clone()];
+        let mut line = format!("state {}:", rows.len());
+        for (agent, path) in agents.iter().zip(&args.checkpoints) {
+            let h = agent.heatmaps(&env);
+            let ((pl, ph), (ql, qh)) = (range(&h.pick), range(&h.place));
+            let (best, q) = agent.spec.greedy(&h, &env);
+            line += &format!(
+                " {} greedy {best:?} (Q {q:.3}), pick [{pl:.3}, {ph:.3}], place [{ql:.3}, {qh:.3}];",
+                path.display()
+            );
+            row.extend([heat_rgb(&h.pick, pl, ph), heat_rgb(&h.place, ql, qh)]);
+        }
+        println!("{line}");
+        rows.push(row);
+        env.step(oracle.act(&env))?;
+    }
+    if !env.is_goal() {
+        bail!("the oracle did not solve test seed {}; choose another --seed", args.seed);
+    }
+    let (w, h, img) = grid(&rows, (res.width as usize, res.height as usize), 4, args.scale);
+    crate::files::write_atomic(&args.out, &encode_rgb(w, h, &img)?)?;
+    eprintln!(
+        "wrote {} ({w}×{h}): {} states × (observation + pick and place of {} checkpoints)",
+        args.out.display(),
+        rows.len(),
+        agents.len()
+    );
+    Ok(())
+}
