@@ -4,8 +4,9 @@
 # they build), the web app's build, its tests in headless Chromium, and the
 # whole workspace's tests (unit, integration and end-to-end, the browser one
 # included), then a sweep through a one-node Slurm cluster started for it.
-# The GPU backend's build is checked by scripts/check-gpu.sh (adding it to
-# the test build compiled wgpu and cubecl for 9¾ minutes and had not ended).
+# The GPU backend (its build, training and evaluation on wgpu) is checked by
+# scripts/check-gpu.sh: its first compile of wgpu and cubecl took about 27
+# minutes on two cores here, beyond CI's budget.
 source "$(dirname "$0")/common.sh"
 cd "$(dirname "$0")/.."
 
