@@ -224,6 +224,15 @@ pub struct EpisodeFile {
     pub episodes: Vec<Episode>,
 }
 
+/// The names in a run folder that a reader outside the trainer opens (the
+/// page, from the shipped runs); the trainer's `rundir` owns the rest.
+pub mod run_files {
+    pub const RM_FILE: &str = "rm.json";
+    pub const METRICS_FILE: &str = "metrics.jsonl";
+    pub const CHECKPOINTS_DIR: &str = "checkpoints";
+    pub const EPISODES_DIR: &str = "episodes";
+}
+
 /// The folder of the web app (`dist/`) that holds the shipped runs, copied
 /// there by trunk from `static/runs/`, so the page explores them with no
 /// lab server behind it.
@@ -242,9 +251,7 @@ pub const SHIPPED_VERSION: u32 = 1;
 pub struct ShippedRuns {
     pub format: String,
     pub version: u32,
-    /// `GET /api/runs`.
-    pub list: RunList,
-    /// Per run, in `list`'s order.
+    /// Per run, by name.
     pub runs: Vec<ShippedRun>,
 }
 
@@ -268,6 +275,11 @@ impl ShippedRuns {
             return Err(format!("the shipped runs' index is {} version {}", index.format, index.version));
         }
         Ok(index)
+    }
+
+    /// `GET /api/runs`: every shipped run reads (the index refuses others).
+    pub fn list(&self) -> RunList {
+        RunList { runs: self.runs.iter().map(|r| r.detail.summary.clone()).collect(), unreadable: vec![] }
     }
 
     pub fn run(&self, name: &str) -> Option<&ShippedRun> {

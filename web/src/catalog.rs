@@ -99,8 +99,8 @@ impl Catalog {
     /// No server: the bundled runs stand in.
     pub fn set_shipped(&mut self, index: ShippedRuns) {
         self.server = Server::Shipped;
-        self.runs = index.list.runs.clone();
-        self.unreadable = index.list.unreadable.clone();
+        let list = index.list();
+        (self.runs, self.unreadable) = (list.runs, list.unreadable);
         self.shipped = Some(index);
     }
 

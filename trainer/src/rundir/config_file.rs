@@ -2,7 +2,7 @@
 //! Version 1 files (written before either field existed) still read: a
 //! field a file lacks takes its command-line default, which is what the
 //! trainer that wrote it did before the field existed, unless the default
-//! changed since: [`INTRODUCED`] gives such a field's value before its
+//! changed since: [`OLDER_DEFAULTS`] gives such a field's value before its
 //! version.
 
 use std::path::Path;
@@ -24,7 +24,7 @@ pub const CONFIG_VERSION: u32 = 3;
 /// is today's, the value before, as JSON). Version 3 added `initial_q` and
 /// `lr_warmup` (earlier runs started Q at 0 and Adam at the full rate) and
 /// changed the defaults of `mask_invalid` (was false) and `lr` (was 3e-3).
-const INTRODUCED: &[(&str, u32, &str)] =
+const OLDER_DEFAULTS: &[(&str, u32, &str)] =
     &[("initial_q", 3, "0.0"), ("lr_warmup", 3, "0"), ("mask_invalid", 3, "false"), ("lr", 3, "0.003")];
 
 #[derive(Serialize)]
@@ -67,9 +67,9 @@ pub fn from_value(mut value: Value) -> Result<TrainConfig> {
     let Value::Object(mut merged) = serde_json::to_value(TrainConfig::defaults(task))? else {
         unreachable!("a config serialises to an object")
     };
-    for &(field, since, before) in INTRODUCED {
+    for &(field, since, before) in OLDER_DEFAULTS {
         if version < u64::from(since) {
-            merged.insert(field.to_string(), serde_json::from_str(before).expect("INTRODUCED holds JSON"));
+            merged.insert(field.to_string(), serde_json::from_str(before).expect("OLDER_DEFAULTS holds JSON"));
         }
     }
     merged.extend(std::mem::take(fields));

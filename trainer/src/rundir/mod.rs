@@ -26,12 +26,10 @@ pub use checkpoints::{checkpoint_name, is_checkpoint_name, CheckpointDir, Checkp
 use crate::config::TrainConfig;
 use crate::files::write_atomic;
 
+pub use dqrm_shared::api::run_files::{CHECKPOINTS_DIR, EPISODES_DIR, METRICS_FILE, RM_FILE};
+
 pub const CONFIG_FILE: &str = "config.json";
-pub const RM_FILE: &str = "rm.json";
-pub const METRICS_FILE: &str = "metrics.jsonl";
 pub const LATEST_FILE: &str = "latest";
-pub const CHECKPOINTS_DIR: &str = "checkpoints";
-pub const EPISODES_DIR: &str = "episodes";
 /// Written when a run reaches its budget: what it ended with.
 pub const RESULT_FILE: &str = "result.json";
 

@@ -54,7 +54,7 @@ async fn list(State(lab): State<Arc<Lab>>) -> ApiResult<Json<RunList>> {
     .await
 }
 
-pub fn summary(run: &RunDir, name: &str, config: &TrainConfig) -> anyhow::Result<RunSummary> {
+fn summary(run: &RunDir, name: &str, config: &TrainConfig) -> anyhow::Result<RunSummary> {
     let checkpoints = run.list_checkpoints()?;
     let latest = run.latest_name().ok().flatten();
     let latest_batch_steps =

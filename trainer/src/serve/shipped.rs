@@ -5,21 +5,20 @@
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
-use dqrm_shared::api::{check_name, RunList, ShippedRun, ShippedRuns, SHIPPED_FORMAT, SHIPPED_VERSION};
+use dqrm_shared::api::{check_name, ShippedRun, ShippedRuns, SHIPPED_FORMAT, SHIPPED_VERSION};
 
 use super::checkpoints::checkpoint_list;
 use super::episodes;
-use super::runs::{detail_of, summary};
+use super::runs::detail_of;
 use crate::rundir::{self, Listed};
 
 /// The index of every run under `runs_dir`; a run that does not read is an
 /// error (a shipped run must open).
 pub fn index(runs_dir: &Path) -> Result<ShippedRuns> {
-    let (mut list, mut runs) = (RunList { runs: vec![], unreadable: vec![] }, vec![]);
+    let mut runs = vec![];
     for Listed { name, run } in rundir::list(runs_dir)? {
         check_name(&name).with_context(|| format!("run folder {name:?}"))?;
-        let (run, config) = run.map_err(anyhow::Error::msg).with_context(|| format!("run {name}"))?;
-        list.runs.push(summary(&run, &name, &config)?);
+        let (run, _) = run.map_err(anyhow::Error::msg).with_context(|| format!("run {name}"))?;
         let failed = |what: &str, e: super::error::Failure| anyhow::anyhow!("run {name}: {what}: {}", e.body.detail);
         runs.push(ShippedRun {
             detail: detail_of(&run, &name).map_err(|e| failed("config", e))?,
@@ -30,7 +29,7 @@ pub fn index(runs_dir: &Path) -> Result<ShippedRuns> {
     if runs.is_empty() {
         bail!("no run folders in {}", runs_dir.display());
     }
-    Ok(ShippedRuns { format: SHIPPED_FORMAT.into(), version: SHIPPED_VERSION, list, runs })
+    Ok(ShippedRuns { format: SHIPPED_FORMAT.into(), version: SHIPPED_VERSION, runs })
 }
 
 /// The index as its file's text.
@@ -50,7 +49,7 @@ mod tests {
         let today = to_json(&index(&dir).expect("the shipped runs index"));
         assert!(on_disk == today, "static/runs/index.json is out of date: run `trainer index static/runs`");
         let read = ShippedRuns::from_json(&on_disk).expect("the page reads it");
-        let names: Vec<&str> = read.list.runs.iter().map(|r| r.name.as_str()).collect();
+        let names: Vec<String> = read.list().runs.into_iter().map(|r| r.name).collect();
         assert_eq!(names, ["kitting__dqrm__0__default", "stack__dqrm__0__default"]);
         let stack = read.run("stack__dqrm__0__default").expect("indexed");
         assert_eq!(stack.checkpoints.latest.as_deref(), Some("step-100"));
@@ -65,9 +64,7 @@ mod tests {
         let err = format!("{:#}", index(&dir).expect_err("refused"));
         assert!(err.contains("broken__run"), "{err}");
         std::fs::remove_dir_all(&dir).expect("clean up");
-        let future = ShippedRuns::from_json(
-            r#"{"format":"dqrm-shipped-runs","version":9,"list":{"runs":[],"unreadable":[]},"runs":[]}"#,
-        );
+        let future = ShippedRuns::from_json(r#"{"format":"dqrm-shipped-runs","version":9,"runs":[]}"#);
         assert!(future.expect_err("a newer index").contains("version 9"));
     }
 }

@@ -7,9 +7,10 @@
 
 use std::future::Future;
 
+use dqrm_shared::api::run_files::{CHECKPOINTS_DIR, EPISODES_DIR, METRICS_FILE, RM_FILE};
 use dqrm_shared::api::{
-    CheckpointList, DemoCreated, EpisodeFile, EpisodeFileList, MetricsPage, RunDetail, RunList, ShippedRuns,
-    SHIPPED_DIR, SHIPPED_INDEX,
+    CheckpointList, DemoCreated, EpisodeFile, EpisodeFileList, MetricsPage, RunDetail, RunList, ShippedRun,
+    ShippedRuns, SHIPPED_DIR, SHIPPED_INDEX,
 };
 use dqrm_shared::episode::parse_jsonl;
 use dqrm_shared::metrics::{parse_complete_lines, MetricRecord};
@@ -65,16 +66,23 @@ pub async fn load_lists(lab: &Shared) {
     }
 }
 
-/// The bundled runs' index, when the page works without a server.
-fn shipped(lab: &Lab) -> Option<ShippedRuns> {
-    lab.app.borrow().catalog.shipped.clone()
+/// Whether the page works without a server, from the bundled runs.
+fn shipped(lab: &Lab) -> bool {
+    lab.app.borrow().catalog.shipped.is_some()
+}
+
+/// The bundled run `run`'s index entry (without a server).
+fn shipped_run(lab: &Lab, run: &str) -> Result<ShippedRun, String> {
+    let app = lab.app.borrow();
+    let index = app.catalog.shipped.as_ref().ok_or("the page has a server; it lists no shipped runs")?;
+    index.run(run).cloned().ok_or_else(|| format!("no shipped run named {run:?}"))
 }
 
 /// A run's checkpoints and episode files: from the server, or the index.
 async fn run_lists(lab: &Lab, run: &str) -> Result<(CheckpointList, EpisodeFileList), String> {
-    if let Some(index) = shipped(lab) {
-        let r = index.run(run).ok_or_else(|| format!("no shipped run named {run:?}"))?;
-        return Ok((r.checkpoints.clone(), r.episodes.clone()));
+    if shipped(lab) {
+        let r = shipped_run(lab, run)?;
+        return Ok((r.checkpoints, r.episodes));
     }
     let list = get_json(&format!("/api/runs/{}/checkpoints", seg(run))).await.map_err(text)?;
     let files = get_json(&format!("/api/runs/{}/episodes", seg(run))).await.map_err(text)?;
@@ -128,9 +136,9 @@ async fn load_checkpoint(lab: &Lab, run: String, name: String) -> Result<(), Str
         return Ok(());
     }
     let Some(infer) = lab.infer.as_ref() else { return Err("the inference worker is not running".into()) };
-    let index = shipped(lab);
+    let index = shipped(lab).then(|| shipped_run(lab, &run)).transpose()?;
     let base = match &index {
-        Some(_) => ShippedRuns::path(&run, &format!("checkpoints/{name}")),
+        Some(_) => ShippedRuns::path(&run, &format!("{CHECKPOINTS_DIR}/{name}")),
         None => format!("/api/runs/{}/checkpoints/{}", seg(&run), seg(&name)),
     };
     let meta_json = get_text(&format!("{base}/{META_FILE}")).await.map_err(text)?;
@@ -140,8 +148,8 @@ async fn load_checkpoint(lab: &Lab, run: String, name: String) -> Result<(), Str
     let older = if meta.is_complete() {
         None
     } else {
-        let (rm_json, detail) = match index.as_ref().and_then(|i| i.run(&run)) {
-            Some(r) => (get_text(&ShippedRuns::path(&run, "rm.json")).await.map_err(text)?, r.detail.clone()),
+        let (rm_json, detail) = match index {
+            Some(r) => (get_text(&ShippedRuns::path(&run, RM_FILE)).await.map_err(text)?, r.detail),
             None => {
                 let rm_json = get_text(&format!("/api/runs/{}/rm", seg(&run))).await.map_err(text)?;
                 let detail: RunDetail = get_json(&format!("/api/runs/{}", seg(&run))).await.map_err(text)?;
@@ -196,10 +204,10 @@ pub fn select_episode_file(lab: &Shared) {
 
 /// A run's episode file: from the server, or the bundled file itself.
 async fn episode_file(lab: &Lab, run: &str, name: &str) -> Result<EpisodeFile, String> {
-    if shipped(lab).is_none() {
+    if !shipped(lab) {
         return get_json(&format!("/api/runs/{}/episodes/{}", seg(run), seg(name))).await.map_err(text);
     }
-    let path = ShippedRuns::path(run, &format!("episodes/{name}.jsonl"));
+    let path = ShippedRuns::path(run, &format!("{EPISODES_DIR}/{name}.jsonl"));
     let text = get_text(&path).await.map_err(text)?;
     let episodes = parse_jsonl(&text).map_err(|e| format!("{path}: {e}"))?;
     Ok(EpisodeFile { name: name.to_string(), episodes })
@@ -231,7 +239,7 @@ fn open_episode(lab: &Lab) {
 
 /// A bundled run's whole `metrics.jsonl` (it no longer grows).
 async fn load_shipped_metrics(lab: &Shared, run: &str) -> Result<(), String> {
-    let path = ShippedRuns::path(run, "metrics.jsonl");
+    let path = ShippedRuns::path(run, METRICS_FILE);
     let text = get_text(&path).await.map_err(text)?;
     let records = parse_complete_lines(&text);
     lab.change(Dirty::CHARTS, |app| {
@@ -245,7 +253,7 @@ async fn load_shipped_metrics(lab: &Shared, run: &str) -> Result<(), String> {
 /// Every record so far, then the live stream from there (the records of a
 /// bundled run, without a server).
 async fn load_metrics(lab: &Shared, run: &str) -> Result<(), String> {
-    if shipped(lab).is_some() {
+    if shipped(lab) {
         return load_shipped_metrics(lab, run).await;
     }
     let mut since = 0;
