@@ -15,6 +15,8 @@ peers=${PEERS_DIR:-../shared/peers}
 cargo build --release -q -p dqrm-trainer
 trainer=target/release/trainer
 torch() { "$py" "$peers/torch_fcn_step.py" --threads "$threads" "$@"; }
+# The peer's step on the CPU preset as it runs at a larger camera (stride, skips).
+torch_preset() { PEERS_DIR="$peers" "$py" scripts/torch_fcn_preset.py --threads "$threads" "$@"; }
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 
@@ -25,6 +27,13 @@ for round in $(seq "$rounds"); do
     $trainer bench net --preset cpu --reps "$reps"
     torch --res 64x32 --in-ch 6 --base 8 --blocks 1 --reps "$reps"
     torch --res 64x32 --in-ch 6 --base 8 --blocks 1 --reps "$reps" --channels-last
+    # The CPU preset at 160×80 (stride 2) and at the paper's 320×160
+    # (stride 4), skips on both sides.
+    for res in 160x80:2 320x160:4; do
+      $trainer bench net --preset cpu --res "${res%:*}" --reps "$reps"
+      torch_preset --res "${res%:*}" --stride "${res#*:}" --skips --in-ch 6 --base 8 --blocks 1 --reps "$reps"
+      torch_preset --res "${res%:*}" --stride "${res#*:}" --skips --in-ch 6 --base 8 --blocks 1 --reps "$reps" --channels-last
+    done
     # The paper preset (ResNet43_8s at 320×160) at batch 2: a batch-64 step
     # takes minutes on this CPU (convolutions scale linearly with the batch).
     $trainer bench net --preset paper --batch 2 --reps 2
@@ -50,17 +59,18 @@ import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1]) if l.startswith("{")]
 def key(r):
     side = r["peer"] + (" channels-last" if r.get("channels_last") else "")
-    return (r["res"], r["what"], side)
+    net = f'{r["res"]} base {r["base"]} blocks {r["blocks"]} stride {r.get("stride", 1)} batch {r["batch"]}'
+    return (net, r["what"], side)
 runs = {}
 for r in rows:
     if "round" in r:
         runs.setdefault(key(r), {})[r["round"]] = r["median_s"]
 print("\n# summary: median seconds per round; burn ÷ each PyTorch layout in the same round")
-for res in sorted({k[0] for k in runs}):
-    for what in sorted({k[1] for k in runs if k[0] == res}):
-        sides = {k[2]: v for k, v in runs.items() if k[:2] == (res, what)}
+for net in sorted({k[0] for k in runs}):
+    for what in sorted({k[1] for k in runs if k[0] == net}):
+        sides = {k[2]: v for k, v in runs.items() if k[:2] == (net, what)}
         burn = sides.pop("burn", {})
         for side, v in sorted(sides.items()):
-            print(f"{res} {what} vs {side}: burn {min(burn.values()):.4f} s, {side} {min(v.values()):.4f} s (best rounds); "
+            print(f"{net} {what} vs {side}: burn {min(burn.values()):.4f} s, {side} {min(v.values()):.4f} s (best rounds); "
                   "ratios " + " ".join(f"{burn[i] / v[i]:.2f}" for i in sorted(v) if i in burn))
 EOF

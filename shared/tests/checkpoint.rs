@@ -99,13 +99,15 @@ fn the_description_holds_the_whole_policy_and_version_1_needs_its_rm() {
     let (meta, _) = checkpoint::save(&net, &policy, config, 5, 2, 16);
     let read = CheckpointMeta::from_json(&meta.to_json()).expect("parses");
     assert_eq!(read.policy(None).expect("complete"), policy);
-    // A version 1 description (as the shipped default runs have): no RM, no
-    // masking; the reader passes the ones its folder had.
-    let v1 = include_str!("../../static/runs/stack__dqrm__0__default/checkpoints/step-100/checkpoint.json");
+    // A version 1 description (the shipped stacking run's until 2026-12-17):
+    // no RM, no masking, no stride; the reader passes the RM and masking its
+    // folder had, and the network has stride 1.
+    let v1 = include_str!("fixtures/checkpoint-v1.json");
     let v1 = CheckpointMeta::from_json(v1).expect("version 1 still parses");
+    assert_eq!((v1.net.stride, v1.net.skips, v1.net.base), (1, true, 8));
     assert!(!v1.is_complete());
     assert!(matches!(v1.policy(None), Err(CheckpointError::NoRm)));
-    let rm = RewardMachine::from_json(include_str!("../../static/runs/stack__dqrm__0__default/rm.json")).expect("rm");
+    let rm = RewardMachine::from_json(include_str!("fixtures/rm-stack-shipped-v1.json")).expect("rm");
     let older = v1.policy(Some((rm.clone(), false))).expect("with its run's RM");
     assert_eq!((older.rm, older.mask_invalid, older.scheme), (rm, false, RewardScheme::Dqrm));
 }

@@ -4,8 +4,13 @@
 //! `train` feature the same gradients for every weight.
 
 use burn::prelude::*;
+use dqrm_shared::camera::Resolution;
 use dqrm_shared::net::fcn::{self, ChannelOrder};
-use dqrm_shared::net::{nhwc, NetPreset};
+use dqrm_shared::net::{nhwc, FcnConfig, NetPreset};
+
+fn cpu(channels: usize) -> FcnConfig {
+    NetPreset::Cpu.fcn(channels, Resolution::SMALL)
+}
 
 fn input(n: usize, c: usize, h: usize, w: usize, device: &Device) -> Tensor<4> {
     let values: Vec<f32> = (0..n * c * h * w).map(|i| ((i * 7919) % 1009) as f32 / 1009.0).collect();
@@ -29,8 +34,8 @@ fn flex_takes_the_channels_last_path() {
 fn both_layouts_give_the_same_q_values() {
     let device = Device::flex();
     device.seed(3);
-    for channels in [6, 7] {
-        let net = NetPreset::Cpu.fcn(channels).init(&device);
+    for (channels, stride) in [(6, 1), (7, 1), (6, 2), (7, 4)] {
+        let net = cpu(channels).with_stride(stride).init(&device);
         // Make the zero-initialised output layer non-zero, so Q varies.
         let net = net.map(&mut Shake);
         let x = input(3, channels, 32, 64, &device);
@@ -39,20 +44,45 @@ fn both_layouts_give_the_same_q_values() {
         assert_eq!(nhwc.dims(), [3, 32, 64]);
         let (a, b) = (vec(nhwc), vec(nchw));
         assert!(b.iter().any(|v| (v - b[0]).abs() > 1e-3), "Q should vary over pixels");
-        assert_close(a, b, 1e-4, &format!("Q, {channels} channels"));
+        assert_close(a, b, 1e-4, &format!("Q, {channels} channels, stride {stride}"));
     }
+}
+
+/// At stride 4 the heatmap still has a value of its own at every pixel:
+/// the 16 pixels of one patch differ, in both layouts alike.
+#[test]
+fn a_strided_network_keeps_every_pixel_of_its_heatmap() {
+    let device = Device::flex();
+    device.seed(4);
+    let net = cpu(6).with_stride(4).init(&device).map(&mut Shake);
+    let q = vec(net.forward_in(input(1, 6, 32, 64, &device), ChannelOrder::Nhwc));
+    let patch: Vec<f32> = (0..4).flat_map(|y| (0..4).map(move |x| (y, x))).map(|(y, x)| q[y * 64 + x]).collect();
+    let distinct = patch.iter().filter(|v| (*v - patch[0]).abs() > 1e-6).count();
+    assert!(distinct >= 12, "the 16 values of a patch should differ: {patch:?}");
 }
 
 #[cfg(feature = "train")]
 #[test]
 fn both_layouts_give_the_same_gradients() {
-    use burn::module::{ModuleVisitor, Param};
     let device = Device::flex().autodiff();
     assert!(nhwc::runs_on(&device));
     device.seed(5);
-    let net = NetPreset::Cpu.fcn(6).init(&device).map(&mut Shake).map(&mut Leaves);
     let x = input(2, 6, 32, 64, &device);
     let weights = input(1, 1, 32, 64, &device).reshape([1, 32, 64]);
+    for stride in [1, 4] {
+        let net = cpu(6).with_stride(stride).init(&device).map(&mut Shake).map(&mut Leaves);
+        let (a, b) = (grads(&net, &x, &weights, ChannelOrder::Nhwc), grads(&net, &x, &weights, ChannelOrder::Nchw));
+        assert_eq!(a.len(), b.len());
+        for (i, (ga, gb)) in a.into_iter().zip(b).enumerate() {
+            assert_close(ga, gb, 1e-3, &format!("stride {stride}, parameter {i}"));
+        }
+    }
+}
+
+/// Every parameter's gradient of `sum(Q · weights)`, in visiting order.
+#[cfg(feature = "train")]
+fn grads(net: &fcn::Fcn, x: &Tensor<4>, weights: &Tensor<3>, layout: ChannelOrder) -> Vec<Vec<f32>> {
+    use burn::module::{ModuleVisitor, Param};
 
     /// Every parameter's gradient, in visiting order.
     struct Grads<'a>(&'a burn::tensor::Gradients, Vec<Vec<f32>>);
@@ -62,18 +92,11 @@ fn both_layouts_give_the_same_gradients() {
             self.1.push(vec(g));
         }
     }
-    let grads_of = |layout: ChannelOrder| {
-        let loss = (net.forward_in(x.clone(), layout) * weights.clone()).sum();
-        let grads = loss.backward();
-        let mut visitor = Grads(&grads, vec![]);
-        net.visit(&mut visitor);
-        visitor.1
-    };
-    let (a, b) = (grads_of(ChannelOrder::Nhwc), grads_of(ChannelOrder::Nchw));
-    assert_eq!(a.len(), b.len());
-    for (i, (ga, gb)) in a.into_iter().zip(b).enumerate() {
-        assert_close(ga, gb, 1e-3, &format!("parameter {i}"));
-    }
+    let loss = (net.forward_in(x.clone(), layout) * weights.clone()).sum();
+    let grads = loss.backward();
+    let mut visitor = Grads(&grads, vec![]);
+    net.visit(&mut visitor);
+    visitor.1
 }
 
 /// Makes every parameter a leaf that collects its gradient again (the

@@ -52,6 +52,14 @@ pub struct TrainConfig {
     #[arg(long)]
     #[serde(default)]
     pub skips: Option<bool>,
+    /// Pixels per side of one position of the networks' grid: 1, 2 or 4
+    /// (default: the preset's at the resolution; the CPU preset's is 1 at
+    /// 64×32, 2 at 160×80 and 4 at 320×160, the paper's always 1). Patches
+    /// are folded into channels and the heatmaps unfolded back, so they
+    /// keep every pixel.
+    #[arg(long)]
+    #[serde(default)]
+    pub stride: Option<usize>,
     /// Camera and network resolution (default: the preset's).
     #[arg(long)]
     pub resolution: Option<Resolution>,
@@ -167,12 +175,13 @@ impl TrainConfig {
 
     /// The network of each heatmap for `in_channels` inputs.
     pub fn fcn(&self, in_channels: usize) -> dqrm_shared::net::FcnConfig {
-        let preset = self.preset.fcn(in_channels);
-        let (base, blocks, skips) = (preset.base, preset.blocks, preset.skips);
+        let preset = self.preset.fcn(in_channels, self.resolution());
+        let (base, blocks, skips, stride) = (preset.base, preset.blocks, preset.skips, preset.stride);
         preset
             .with_base(self.base.unwrap_or(base))
             .with_blocks(self.blocks.unwrap_or(blocks))
             .with_skips(self.skips.unwrap_or(skips))
+            .with_stride(self.stride.unwrap_or(stride))
     }
 
     /// The paper gives DQN the held-block channel in kitting only.
@@ -192,10 +201,12 @@ impl TrainConfig {
         check(self.eval_every >= 1 && self.eval_episodes >= 1, "--eval-every and --eval-episodes must be at least 1")?;
         check(self.checkpoint_every >= 1, "--checkpoint-every must be at least 1")?;
         check(self.demos >= 1 || !self.demos_from.is_empty(), "an RM needs demonstrations: --demos 1 or more")?;
+        let stride = self.fcn(1).stride;
+        check(matches!(stride, 1 | 2 | 4), "--stride must be 1, 2 or 4")?;
         let res = self.resolution();
         check(
-            res.width.is_multiple_of(8) && res.height.is_multiple_of(8),
-            "the network needs a resolution divisible by 8",
+            res.width.is_multiple_of(8 * stride as u32) && res.height.is_multiple_of(8 * stride as u32),
+            "the network needs a resolution divisible by 8 × its stride (--stride)",
         )?;
         Ok(())
     }

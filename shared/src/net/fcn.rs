@@ -7,27 +7,71 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Initializer, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation;
+use serde::{Deserialize, Serialize};
 
 use super::nhwc;
 
-/// Shape of one fully convolutional Q network.
-#[derive(Config, Debug, PartialEq)]
+/// Shape of one fully convolutional Q network. Checkpoints hold it as
+/// JSON; a field added later reads from older files at its default (what
+/// every network was before the field existed).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct FcnConfig {
     /// Input channels: RGB, the held-block channel, the RM one-hot.
     pub in_channels: usize,
     /// Base width `c`: stages have `c, 2c, 4c, 8c` channels.
-    #[config(default = 16)]
+    #[serde(default = "default_base")]
     pub base: usize,
     /// Residual blocks per stage (2 in ResNet43_8s).
-    #[config(default = 1)]
+    #[serde(default = "one")]
     pub blocks: usize,
     /// U-Net style skips: the decoder adds the encoder's features of the
     /// same resolution after each ×2 upsampling (no extra weights; the
     /// channel counts already match). ResNet43_8s has none; without them
     /// the full-resolution detail (where a 5-pixel block is) must survive a
     /// stride-8 bottleneck, which a small network learns too slowly.
-    #[config(default = false)]
+    #[serde(default)]
     pub skips: bool,
+    /// Pixels per side that one position of the network's grid covers (1,
+    /// 2 or 4; ResNet43_8s: 1). At `s > 1` each `s × s` patch of the input
+    /// is folded into channels (space-to-depth) and embedded by a 1×1
+    /// stem; the head gives `s²` values per position, unfolded back
+    /// (depth-to-space), so the heatmaps keep every pixel of the input.
+    /// The body then runs on `s²` times fewer positions: how the CPU
+    /// presets see the paper's 320×160 camera (docs/RESULTS.md).
+    #[serde(default = "one")]
+    pub stride: usize,
+}
+
+fn default_base() -> usize {
+    16
+}
+
+fn one() -> usize {
+    1
+}
+
+impl FcnConfig {
+    /// `in_channels` inputs, every other field at its default (base 16,
+    /// 1 block, no skips, stride 1).
+    pub fn new(in_channels: usize) -> Self {
+        Self { in_channels, base: default_base(), blocks: 1, skips: false, stride: 1 }
+    }
+
+    pub fn with_base(self, base: usize) -> Self {
+        Self { base, ..self }
+    }
+
+    pub fn with_blocks(self, blocks: usize) -> Self {
+        Self { blocks, ..self }
+    }
+
+    pub fn with_skips(self, skips: bool) -> Self {
+        Self { skips, ..self }
+    }
+
+    pub fn with_stride(self, stride: usize) -> Self {
+        Self { stride, ..self }
+    }
 }
 
 /// A bottleneck residual block: 1×1 → ReLU → 3×3 → ReLU → 1×1, plus a 1×1
@@ -105,6 +149,44 @@ impl ChannelOrder {
             Self::Nhwc => nhwc::upsample2(x),
         }
     }
+
+    /// Each `s × s` patch folded into channels, ordered (row in the patch,
+    /// column in the patch, input channel) in both layouts, so one set of
+    /// weights means the same on either path.
+    fn space_to_depth(self, x: Tensor<4>, s: usize) -> Tensor<4> {
+        if s == 1 {
+            return x;
+        }
+        match self {
+            Self::Nchw => {
+                let [b, c, h, w] = x.dims();
+                x.reshape([b, c, h / s, s, w / s, s]).permute([0, 3, 5, 1, 2, 4]).reshape([b, s * s * c, h / s, w / s])
+            }
+            Self::Nhwc => {
+                let [b, h, w, c] = x.dims();
+                x.reshape([b, h / s, s, w / s, s, c]).permute([0, 1, 3, 2, 4, 5]).reshape([b, h / s, w / s, s * s * c])
+            }
+        }
+    }
+
+    /// The head's `s²` values of each position unfolded into its `s × s`
+    /// patch (the inverse of [`Self::space_to_depth`] for one channel):
+    /// `[batch, 1, H, W]` (NCHW) or `[batch, H, W, 1]` (NHWC).
+    fn depth_to_space(self, x: Tensor<4>, s: usize) -> Tensor<4> {
+        if s == 1 {
+            return x;
+        }
+        match self {
+            Self::Nchw => {
+                let [b, _, h, w] = x.dims();
+                x.reshape([b, s, s, h, w]).permute([0, 3, 1, 4, 2]).reshape([b, 1, h * s, w * s])
+            }
+            Self::Nhwc => {
+                let [b, h, w, _] = x.dims();
+                x.reshape([b, h, w, s, s]).permute([0, 1, 3, 2, 4]).reshape([b, h * s, w * s, 1])
+            }
+        }
+    }
 }
 
 /// He initialisation for convolutions followed by a ReLU: keeps the signal's
@@ -176,12 +258,17 @@ pub struct Fcn {
     up2: Vec<Block>,
     head: Vec<Block>,
     skips: bool,
+    stride: usize,
 }
 
 impl FcnConfig {
     pub fn init(&self, device: &Device) -> Fcn {
-        let (c, n) = (self.base, self.blocks);
-        let stem = conv(self.in_channels, c, 3, 1, RELU_GAIN, device);
+        let (c, n, s) = (self.base, self.blocks, self.stride);
+        assert!(matches!(s, 1 | 2 | 4), "stride {s}: the network takes 1, 2 or 4");
+        let stem = match s {
+            1 => conv(self.in_channels, c, 3, 1, RELU_GAIN, device),
+            _ => conv(self.in_channels * s * s, c, 1, 1, RELU_GAIN, device),
+        };
         let mut encoder = stage(c, c, 1, n, None, true, device);
         encoder.extend(stage(c, 2 * c, 2, n, None, true, device));
         encoder.extend(stage(2 * c, 4 * c, 2, n, None, true, device));
@@ -192,15 +279,23 @@ impl FcnConfig {
             bottleneck: stage(8 * c, 4 * c, 1, n, None, true, device),
             up1: stage(4 * c, 2 * c, 1, n, None, true, device),
             up2: stage(2 * c, c, 1, n, None, true, device),
-            head: zero_output(stage(c, 1, 1, n, Some((c / 4).max(4)), false, device), device),
+            head: zero_output(stage(c, s * s, 1, n, Some(self.head_mid()), false, device), device),
             skips: self.skips,
+            stride: s,
         }
+    }
+
+    /// The head's inner width: ResNet43_8s' `c / 4` (at least 4), and at
+    /// least one per output value of a position.
+    fn head_mid(&self) -> usize {
+        (self.base / 4).max(4).max(self.stride * self.stride)
     }
 
     /// Multiply–accumulates of one forward pass of one image of `h × w`.
     pub fn macs(&self, h: usize, w: usize) -> u64 {
         let (c, n, i) = (self.base as u64, self.blocks as u64, self.in_channels as u64);
-        let px = |s: u64| (h as u64 / s) * (w as u64 / s);
+        let st = self.stride as u64;
+        let px = |s: u64| (h as u64 / (s * st)) * (w as u64 / (s * st));
         // One block: 1×1 (cin→mid, at the output resolution), 3×3, 1×1, and
         // the projection in the first block.
         let block = |cin: u64, mid: u64, cout: u64, p: u64, project: bool| {
@@ -209,8 +304,9 @@ impl FcnConfig {
         let stage = |cin: u64, cout: u64, p: u64, mid: u64| {
             block(cin, mid, cout, p, true) + (n - 1) * block(cout, mid, cout, p, false)
         };
-        let head_mid = (c / 4).max(4);
-        px(1) * 9 * i * c
+        let head_mid = self.head_mid() as u64;
+        let stem = if st == 1 { 9 * i * c } else { st * st * i * c };
+        px(1) * stem
             + stage(c, c, px(1), c)
             + stage(c, 2 * c, px(2), 2 * c)
             + stage(2 * c, 4 * c, px(4), 4 * c)
@@ -218,7 +314,7 @@ impl FcnConfig {
             + stage(8 * c, 4 * c, px(8), 4 * c)
             + stage(4 * c, 2 * c, px(4), 2 * c)
             + stage(2 * c, c, px(2), c)
-            + stage(c, 1, px(1), head_mid)
+            + stage(c, st * st, px(1), head_mid)
     }
 }
 
@@ -247,10 +343,12 @@ impl Fcn {
 
     /// [`Self::forward`] in the given layout (tests compare the two).
     pub fn forward_in(&self, x: Tensor<4>, layout: ChannelOrder) -> Tensor<3> {
+        let [batch, _, h, w] = x.dims();
         let x = match layout {
             ChannelOrder::Nchw => x,
             ChannelOrder::Nhwc => x.permute([0, 2, 3, 1]),
         };
+        let x = layout.space_to_depth(x, self.stride);
         let mut x = layout.conv(&self.stem, x, None, true);
         // The encoder's output at full, 1/2 and 1/4 resolution, for the skips.
         let n = self.encoder.len() / 4;
@@ -273,13 +371,7 @@ impl Fcn {
                 x = b.forward(x, layout);
             }
         }
-        // One output channel: both layouts flatten to `[batch, H, W]`.
-        let [batch, d1, d2, d3] = x.dims();
-        let (h, w) = match layout {
-            ChannelOrder::Nchw => (d2, d3),
-            ChannelOrder::Nhwc => (d1, d2),
-        };
-        x.reshape([batch, h, w])
+        layout.depth_to_space(x, self.stride).reshape([batch, h, w])
     }
 }
 

@@ -26,8 +26,9 @@ pub enum NetPreset {
     /// The paper: ResNet43_8s (base 64, 2 blocks per stage) at 320×160, for a GPU.
     Paper,
     /// The CPU preset, chosen by measurement (docs/RESULTS.md): base 8,
-    /// 1 block per stage at 64×32, with U-Net skips (see
-    /// [`FcnConfig::skips`]).
+    /// 1 block per stage, with U-Net skips (see [`FcnConfig::skips`]), at
+    /// 64×32 by default; at a larger camera its grid is kept near 64–80
+    /// positions wide by [`FcnConfig::stride`] ([`NetPreset::stride`]).
     Cpu,
 }
 
@@ -47,9 +48,30 @@ impl NetPreset {
         }
     }
 
-    pub fn fcn(self, in_channels: usize) -> FcnConfig {
+    /// The network's stride at `res`: the paper's 1; the CPU preset's
+    /// smallest of 1, 2, 4 that makes the grid at most 80 positions wide
+    /// (1 at 64×32, 2 at 160×80, 4 at 320×160), else the largest, among
+    /// those that divide the image.
+    pub fn stride(self, res: Resolution) -> usize {
+        match self {
+            Self::Paper => 1,
+            Self::Cpu => {
+                let fits = |s: &u32| res.width.is_multiple_of(8 * s) && res.height.is_multiple_of(8 * s);
+                let valid: Vec<u32> = [1, 2, 4].into_iter().filter(fits).collect();
+                let narrow = valid.iter().find(|&&s| res.width / s <= 80);
+                narrow.or(valid.last()).map_or(1, |&s| s as usize)
+            }
+        }
+    }
+
+    /// The network of one heatmap for `in_channels` inputs at `res`.
+    pub fn fcn(self, in_channels: usize, res: Resolution) -> FcnConfig {
         let (base, blocks) = self.size();
-        FcnConfig::new(in_channels).with_base(base).with_blocks(blocks).with_skips(self == Self::Cpu)
+        FcnConfig::new(in_channels)
+            .with_base(base)
+            .with_blocks(blocks)
+            .with_skips(self == Self::Cpu)
+            .with_stride(self.stride(res))
     }
 }
 
@@ -175,9 +197,10 @@ mod tests {
     #[test]
     fn output_shapes_per_preset_and_input() {
         let device = Device::flex();
-        for (preset, res) in [(NetPreset::Cpu, Resolution::SMALL), (NetPreset::Cpu, Resolution::HALF)] {
+        let presets = [Resolution::SMALL, Resolution::HALF, Resolution::PAPER].map(|res| (NetPreset::Cpu, res));
+        for (preset, res) in presets {
             for channels in [3, 4, 10, 26] {
-                let net = PickPlaceNet::new(&preset.fcn(channels), &device);
+                let net = PickPlaceNet::new(&preset.fcn(channels, res), &device);
                 let (h, w) = (res.height as usize, res.width as usize);
                 let (pick, place) = net.forward(Tensor::<4>::zeros([2, channels, h, w], &device));
                 assert_eq!(pick.dims(), [2, h, w]);
@@ -187,9 +210,22 @@ mod tests {
     }
 
     #[test]
+    fn the_cpu_preset_keeps_its_grid_near_80_wide() {
+        let stride = |w, h| NetPreset::Cpu.stride(Resolution::new(w, h).expect("2:1"));
+        assert_eq!([stride(64, 32), stride(160, 80), stride(320, 160)], [1, 2, 4]);
+        // 96×48 is not divisible by 8·4: stride 2 leaves a grid of 48.
+        assert_eq!([stride(96, 48), stride(128, 64), stride(640, 320)], [2, 2, 4]);
+        assert_eq!(NetPreset::Paper.stride(Resolution::PAPER), 1);
+        // At 320×160 the body runs at 80×40, 16× fewer positions; with the
+        // wider stem and head, 213.6 MMACs per image become 22.8.
+        let at = |s| NetPreset::Cpu.fcn(6, Resolution::PAPER).with_stride(s).macs(160, 320);
+        assert_eq!([at(1), at(4)], [213_606_400, 22_835_200]);
+    }
+
+    #[test]
     fn paper_preset_is_resnet43_at_320x160() {
         let device = Device::flex();
-        let config = NetPreset::Paper.fcn(10);
+        let config = NetPreset::Paper.fcn(10, Resolution::PAPER);
         let fcn = config.init(&device);
         let res = NetPreset::Paper.resolution();
         let out = fcn.forward(Tensor::<4>::zeros([1, 10, res.height as usize, res.width as usize], &device));
@@ -201,14 +237,14 @@ mod tests {
         assert_eq!((config.macs(160, 320) as f64 / 1e4).round() / 100.0, 23185.82);
         let base16 = FcnConfig::new(6).with_base(16).with_blocks(1);
         assert_eq!((base16.macs(32, 64) as f64 / 1e4).round() / 100.0, 31.33);
-        assert_eq!((NetPreset::Cpu.fcn(6).macs(32, 64) as f64 / 1e4).round() / 100.0, 8.54);
+        assert_eq!((NetPreset::Cpu.fcn(6, Resolution::SMALL).macs(32, 64) as f64 / 1e4).round() / 100.0, 8.54);
     }
 
     #[test]
     fn a_fresh_network_says_q_is_zero_everywhere() {
         let device = Device::flex();
         for skips in [false, true] {
-            let net = PickPlaceNet::new(&NetPreset::Cpu.fcn(5).with_skips(skips), &device);
+            let net = PickPlaceNet::new(&NetPreset::Cpu.fcn(5, Resolution::SMALL).with_skips(skips), &device);
             let x = Tensor::<4>::random([2, 5, 32, 64], burn::tensor::Distribution::Default, &device);
             let (pick, place) = net.forward(x);
             for q in [pick, place] {
@@ -221,7 +257,7 @@ mod tests {
     #[test]
     fn a_fresh_network_can_start_at_any_q() {
         let device = Device::flex();
-        let net = PickPlaceNet::new(&NetPreset::Cpu.fcn(5), &device).with_fixed_output_bias(-0.25);
+        let net = PickPlaceNet::new(&NetPreset::Cpu.fcn(5, Resolution::SMALL), &device).with_fixed_output_bias(-0.25);
         let x = Tensor::<4>::random([2, 5, 32, 64], burn::tensor::Distribution::Default, &device);
         let (pick, place) = net.forward(x);
         for q in [pick, place] {

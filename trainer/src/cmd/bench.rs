@@ -37,6 +37,18 @@ pub struct Args {
     /// Batch size of the train step (net suite).
     #[arg(long, default_value_t = 64)]
     batch: usize,
+    /// Base width (net suite; default: the preset's).
+    #[arg(long)]
+    base: Option<usize>,
+    /// Residual blocks per stage (net suite; default: the preset's).
+    #[arg(long)]
+    blocks: Option<usize>,
+    /// U-Net skips, true or false (net suite; default: the preset's).
+    #[arg(long)]
+    skips: Option<bool>,
+    /// Stride 1, 2 or 4 (net suite; default: the preset's at the resolution).
+    #[arg(long)]
+    stride: Option<usize>,
     /// Render sizes, WxH, comma separated.
     #[arg(long, default_value = "320x160,160x80,64x32", value_delimiter = ',')]
     sizes: Vec<Resolution>,
@@ -53,14 +65,24 @@ enum Suite {
 pub fn run(args: Args) -> Result<()> {
     match args.suite {
         Suite::World => world(&args),
-        Suite::Net => super::bench_net::run(
-            args.preset,
-            args.res.unwrap_or(args.preset.resolution()),
-            args.in_ch,
-            args.batch,
-            args.reps,
-            &burn::prelude::Device::flex(),
-        ),
+        Suite::Net => {
+            let res = args.res.unwrap_or(args.preset.resolution());
+            let preset = args.preset.fcn(args.in_ch, res);
+            let config = preset
+                .clone()
+                .with_base(args.base.unwrap_or(preset.base))
+                .with_blocks(args.blocks.unwrap_or(preset.blocks))
+                .with_skips(args.skips.unwrap_or(preset.skips))
+                .with_stride(args.stride.unwrap_or(preset.stride));
+            anyhow::ensure!(matches!(config.stride, 1 | 2 | 4), "--stride must be 1, 2 or 4");
+            let cell = 8 * config.stride as u32;
+            anyhow::ensure!(
+                res.width.is_multiple_of(cell) && res.height.is_multiple_of(cell),
+                "{res} is not divisible by 8 × the stride {}",
+                config.stride
+            );
+            super::bench_net::run(&config, res, args.batch, args.reps, &burn::prelude::Device::flex())
+        }
     }
     Ok(())
 }

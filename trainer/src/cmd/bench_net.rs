@@ -6,18 +6,18 @@ use std::time::Instant;
 use burn::prelude::*;
 use dqrm_shared::camera::Resolution;
 use dqrm_shared::env::Primitive;
-use dqrm_shared::net::{nhwc, NetPreset, PickPlaceNet};
+use dqrm_shared::net::{nhwc, FcnConfig, PickPlaceNet};
 use serde_json::json;
 
 use crate::train::step::{train_step, Batch, StepConfig};
 
-/// Measures at `res` with `channels` input channels.
-pub fn run(preset: NetPreset, res: Resolution, channels: usize, batch: usize, reps: usize, device: &Device) {
-    let config = preset.fcn(channels);
+/// Measures the network of `config` at `res`.
+pub fn run(config: &FcnConfig, res: Resolution, batch: usize, reps: usize, device: &Device) {
+    let channels = config.in_channels;
     let (h, w) = (res.height as usize, res.width as usize);
     let train_device = device.clone().autodiff();
     train_device.seed(0);
-    let mut net = PickPlaceNet::new(&config, &train_device);
+    let mut net = PickPlaceNet::new(config, &train_device);
     let mut optimizer = crate::train::adam::optimizer();
     let per = channels * h * w;
     let noise = |k: usize| (0..k).map(|i| ((i * 2654435761) % 1000) as f32 / 1000.0).collect::<Vec<f32>>();
@@ -44,7 +44,7 @@ pub fn run(preset: NetPreset, res: Resolution, channels: usize, batch: usize, re
     }
     let macs = config.macs(h, w) as f64;
     let train_flops = batch as f64 * 2.0 * macs * 5.0;
-    let setting = Setting { preset, res, channels, batch, backend: backend_name(device) };
+    let setting = Setting { config, res, batch, backend: backend_name(device) };
     emit("train_step", &mut times, train_flops, &setting);
 
     let valid = net.valid();
@@ -72,23 +72,22 @@ fn backend_name(device: &Device) -> &'static str {
 
 /// What a measurement was taken on.
 #[derive(Clone, Copy)]
-struct Setting {
-    preset: NetPreset,
+struct Setting<'a> {
+    config: &'a FcnConfig,
     res: Resolution,
-    channels: usize,
     batch: usize,
     backend: &'static str,
 }
 
-fn emit(what: &str, times: &mut [f64], flops: f64, setting: &Setting) {
-    let Setting { preset, res, channels: ch, batch, backend } = *setting;
+fn emit(what: &str, times: &mut [f64], flops: f64, setting: &Setting<'_>) {
+    let Setting { config, res, batch, backend } = *setting;
     times.sort_by(f64::total_cmp);
     let med = times[times.len() / 2];
-    let (base, blocks) = preset.size();
     println!(
         "{}",
         json!({"peer": "burn", "what": what, "median_s": med, "min_s": times[0], "reps": times.len(),
-               "res": res.to_string(), "in_ch": ch, "base": base, "blocks": blocks, "batch": batch,
+               "res": res.to_string(), "in_ch": config.in_channels, "base": config.base, "blocks": config.blocks,
+               "skips": config.skips, "stride": config.stride, "batch": batch,
                "threads": rayon_threads(), "gflop": flops / 1e9, "gflop_per_s": flops / 1e9 / med,
                "backend": backend})
     );

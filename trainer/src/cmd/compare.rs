@@ -12,6 +12,7 @@ use dqrm_shared::metrics::success_curve;
 use crate::files::write_atomic;
 use crate::rundir::{self, RunDir};
 use crate::summary::{summarise, RunCurve, Summary};
+use crate::sweep::spec::axis_text;
 use crate::sweep::SweepDir;
 
 #[derive(clap::Args)]
@@ -112,8 +113,7 @@ fn axes_label(sweep: Option<&SweepDir>, run: &RunDir) -> String {
     let name = run.root.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let Some(cell) = sweep.and_then(|s| s.sweep.cells.iter().find(|c| c.name == name)) else { return String::new() };
     let other = cell.axes.iter().filter(|(k, _)| !matches!(k.as_str(), "task" | "variant" | "seed"));
-    let parts: Vec<String> =
-        other.map(|(k, v)| format!("{k}={}", v.as_str().map_or(v.to_string(), str::to_string))).collect();
+    let parts: Vec<String> = other.map(|(k, v)| format!("{k}={}", axis_text(k, v))).collect();
     parts.join(" ")
 }
 

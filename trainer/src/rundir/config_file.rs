@@ -17,15 +17,22 @@ use crate::files::write_atomic;
 /// The `format` field of every run config.
 pub const CONFIG_FORMAT: &str = "dqrm-run-config";
 /// The current version; readers accept every version up to it.
-pub const CONFIG_VERSION: u32 = 3;
+pub const CONFIG_VERSION: u32 = 4;
 
 /// Fields whose command-line default is not what a trainer of an earlier
 /// version did when a file lacks them: (field, the version whose default
 /// is today's, the value before, as JSON). Version 3 added `initial_q` and
 /// `lr_warmup` (earlier runs started Q at 0 and Adam at the full rate) and
-/// changed the defaults of `mask_invalid` (was false) and `lr` (was 3e-3).
-const OLDER_DEFAULTS: &[(&str, u32, &str)] =
-    &[("initial_q", 3, "0.0"), ("lr_warmup", 3, "0"), ("mask_invalid", 3, "false"), ("lr", 3, "0.003")];
+/// changed the defaults of `mask_invalid` (was false) and `lr` (was 3e-3);
+/// version 4 added `stride` (every network before it had stride 1, at any
+/// resolution).
+const OLDER_DEFAULTS: &[(&str, u32, &str)] = &[
+    ("initial_q", 3, "0.0"),
+    ("lr_warmup", 3, "0"),
+    ("mask_invalid", 3, "false"),
+    ("lr", 3, "0.003"),
+    ("stride", 4, "1"),
+];
 
 #[derive(Serialize)]
 struct ConfigFile<'a> {
@@ -96,7 +103,7 @@ mod tests {
         config.seed = 7;
         config.skips = Some(false);
         let text = to_json(&config);
-        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 3"));
+        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 4"));
         assert_eq!(from_json(&text).expect("today's file"), config);
         // Version 1, before `skips` existed.
         let v1 = r#"{"task": "stack", "variant": "dqn_rs", "seed": 3, "lr": 0.001}"#;
@@ -109,17 +116,20 @@ mod tests {
         let read = from_json(v2).expect("a version 2 file");
         assert_eq!((read.initial_q, read.lr_warmup, read.mask_invalid, read.lr), (0.0, 0, false, 3e-3));
         let v3 = r#"{"format": "dqrm-run-config", "version": 3, "task": "kitting"}"#;
-        assert_eq!(
-            from_json(v3).expect("a version 3 file").initial_q,
-            TrainConfig::defaults(TaskKind::Kitting).initial_q
-        );
+        let read = from_json(v3).expect("a version 3 file");
+        assert_eq!(read.initial_q, TrainConfig::defaults(TaskKind::Kitting).initial_q);
+        // Before version 4 every network had stride 1, at any resolution.
+        assert_eq!((read.stride, TrainConfig::defaults(TaskKind::Kitting).stride), (Some(1), None));
+        let v4 = r#"{"format": "dqrm-run-config", "version": 4, "task": "kitting",
+                     "resolution": {"width": 320, "height": 160}}"#;
+        assert_eq!(from_json(v4).expect("a version 4 file").fcn(6).stride, 4);
     }
 
     #[test]
     fn foreign_newer_or_unknown_configs_are_clear_errors() {
         let err = |text: &str| format!("{:#}", from_json(text).expect_err("refused"));
         assert!(err(r#"{"format":"other","task":"stack"}"#).contains("is not \"dqrm-run-config\""));
-        assert!(err(r#"{"version":4,"task":"stack"}"#).contains("newer than this trainer"));
+        assert!(err(r#"{"version":5,"task":"stack"}"#).contains("newer than this trainer"));
         assert!(err(r#"{"task":"stack","warp_drive":true}"#).contains("warp_drive"));
         assert!(err(r#"{"seed":1}"#).contains("no task"));
     }

@@ -17,6 +17,7 @@ use std::collections::BTreeSet;
 use std::fmt;
 
 use anyhow::{bail, Context, Result};
+use dqrm_shared::camera::Resolution;
 use dqrm_shared::task::TaskKind;
 use serde::de::{MapAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize};
@@ -170,14 +171,17 @@ fn product(axes: &[(String, Vec<Value>)]) -> Vec<Vec<(String, Value)>> {
 }
 
 fn describe(point: &[(String, Value)]) -> String {
-    point.iter().map(|(k, v)| format!("{k}={}", plain(v))).collect::<Vec<_>>().join(", ")
+    point.iter().map(|(k, v)| format!("{k}={}", axis_text(k, v))).collect::<Vec<_>>().join(", ")
 }
 
-/// A value without JSON's quotes.
-fn plain(v: &Value) -> String {
-    match v {
-        Value::String(s) => s.clone(),
-        other => other.to_string(),
+/// An axis value as cell names, plans and tables show it: without JSON's
+/// quotes, and a resolution (an object in JSON) as `320x160`.
+pub fn axis_text(key: &str, v: &Value) -> String {
+    let resolution = (key == "resolution").then(|| serde_json::from_value::<Resolution>(v.clone()).ok()).flatten();
+    match (resolution, v) {
+        (Some(res), _) => res.to_string(),
+        (None, Value::String(s)) => s.clone(),
+        (None, other) => other.to_string(),
     }
 }
 
@@ -186,7 +190,7 @@ fn plain(v: &Value) -> String {
 fn cell_name(index: usize, config: &TrainConfig, point: &[(String, Value)]) -> String {
     let mut name = format!("c{index:03}__{}__{}__s{}", config.task, config.variant, config.seed);
     for (k, v) in point.iter().filter(|(k, _)| !matches!(k.as_str(), "task" | "variant" | "seed")) {
-        name.push_str(&format!("__{k}-{}", plain(v)));
+        name.push_str(&format!("__{k}-{}", axis_text(k, v)));
     }
     let safe: String =
         name.chars().map(|c| if c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-') { c } else { '_' }).collect();
@@ -230,6 +234,15 @@ mod tests {
         let spec = Spec::parse(SPEC, false).expect("parses");
         let again: Spec = serde_json::from_str(&serde_json::to_string(&spec).expect("writes")).expect("reads");
         assert_eq!(again, spec);
+    }
+
+    #[test]
+    fn a_resolution_axis_names_its_cells_by_size() {
+        let spec = "[fixed]\ntask = \"stack\"\n[axes]\nresolution = [{ width = 160, height = 80 }, { width = 320, height = 160 }]";
+        let cells = Spec::parse(spec, false).expect("parses").cells().expect("cells");
+        let names: Vec<&str> = cells.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["c000__stack__dqrm__s0__resolution-160x80", "c001__stack__dqrm__s0__resolution-320x160"]);
+        assert_eq!(cells[1].config.fcn(6).stride, 4, "the CPU preset's stride at 320×160");
     }
 
     #[test]
