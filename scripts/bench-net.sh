@@ -14,9 +14,13 @@ py=${PEERS_VENV:-/tmp/peers-venv}/bin/python
 peers=${PEERS_DIR:-../shared/peers}
 cargo build --release -q -p dqrm-trainer
 trainer=target/release/trainer
-torch() { "$py" "$peers/torch_fcn_step.py" --threads "$threads" "$@"; }
+# A PyTorch side that crashes is reported and skipped: torch 2.15.0 (what
+# setup.sh installed on 2026-12-17) aborts with "double free or corruption"
+# on channels-last tensors at 160×80 and above, the peer's own network too.
+crashed() { echo "# pytorch $* exited with status $?; no measurement" >&2; }
+torch() { "$py" "$peers/torch_fcn_step.py" --threads "$threads" "$@" || crashed "$@"; }
 # The peer's step on the CPU preset as it runs at a larger camera (stride, skips).
-torch_preset() { PEERS_DIR="$peers" "$py" scripts/torch_fcn_preset.py --threads "$threads" "$@"; }
+torch_preset() { PEERS_DIR="$peers" "$py" scripts/torch_fcn_preset.py --threads "$threads" "$@" || crashed "$@"; }
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 

@@ -3,9 +3,9 @@
 imported) on DQRM Lab's CPU network as it runs at a larger camera: the peer's own residual
 blocks and stages, plus what the peer's network lacks and ours has --
 
-  --stride S  each S x S patch of the input folded into channels (pixel_unshuffle) and
+  --stride S  each S x S patch of the input folded into channels (space-to-depth) and
               embedded by a 1x1 stem; the head gives S*S values per position, unfolded back
-              (pixel_shuffle), so the heatmap keeps every input pixel (FcnConfig::stride);
+              (depth-to-space), so the heatmap keeps every input pixel (FcnConfig::stride);
   --skips     the decoder adds the encoder's features of the same resolution after each x2
               upsampling (FcnConfig::skips).
 
@@ -15,7 +15,7 @@ Every other flag is the peer's (--res, --in-ch, --base, --blocks, --batch, --rep
 import argparse, contextlib, io, json, os, sys
 
 sys.path.insert(0, os.environ.get("PEERS_DIR", os.path.join(os.path.dirname(__file__), "..", "..", "shared", "peers")))
-import torch.nn as nn, torch.nn.functional as F  # noqa: E402
+import torch, torch.nn as nn, torch.nn.functional as F  # noqa: E402
 import torch_fcn_step as peer  # noqa: E402
 
 
@@ -32,9 +32,21 @@ class Preset(nn.Module):
                                   seq(peer.stage(c, s * s, 3, 1, blocks, mid=max(4, c // 4, s * s), relu=False))])
         self.up = nn.ModuleList([nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False) for _ in range(3)])
 
+    def fold(self, x):
+        """Each s x s patch into channels, ordered (row, column, channel) as ours (written
+        out: torch 2.15's pixel_unshuffle aborts on channels-last tensors)."""
+        b, c, h, w, s = *x.shape, self.s
+        x = x.reshape(b, c, h // s, s, w // s, s).permute(0, 3, 5, 1, 2, 4)
+        return x.reshape(b, s * s * c, h // s, w // s).contiguous(memory_format=self.fmt)
+
+    def unfold(self, x):
+        b, _, h, w, s = *x.shape, self.s
+        return x.reshape(b, s, s, h, w).permute(0, 3, 1, 4, 2).reshape(b, 1, h * s, w * s)
+
     def forward(self, x):
+        self.fmt = torch.channels_last if x.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
         if self.s > 1:
-            x = F.pixel_unshuffle(x, self.s)
+            x = self.fold(x)
         x = F.relu(self.stem(x))
         kept = []
         for i, stage in enumerate(self.enc):
@@ -47,7 +59,7 @@ class Preset(nn.Module):
             if kept:
                 x = x + kept.pop()
             x = stage(x)
-        return F.pixel_shuffle(x, self.s) if self.s > 1 else x  # (B, 1, H, W)
+        return self.unfold(x) if self.s > 1 else x  # (B, 1, H, W)
 
 
 def main():

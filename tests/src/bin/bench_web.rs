@@ -68,7 +68,8 @@ fn main() -> Result<()> {
     std::thread::sleep(FPS_WAIT);
     let idle_fps = attr(&browser, "scene", "data-fps")?;
     // The arm moving: a policy episode played back.
-    browser.select_value("#episode-file", "eval-step-100")?;
+    let latest = std::fs::read_to_string(dqrm_e2e::workspace_root().join("static/runs").join(RUN).join("latest"))?;
+    browser.select_value("#episode-file", &format!("eval-{}", latest.trim()))?;
     browser.wait_until("return document.getElementById('status').dataset.mode === 'replay'", PATIENCE)?;
     browser.execute("document.getElementById('play').click()", &[])?;
     std::thread::sleep(FPS_WAIT);
