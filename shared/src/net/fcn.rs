@@ -150,27 +150,35 @@ impl ChannelOrder {
         }
     }
 
-    /// Each `s × s` patch folded into channels, ordered (row in the patch,
-    /// column in the patch, input channel) in both layouts, so one set of
-    /// weights means the same on either path.
-    fn space_to_depth(self, x: Tensor<4>, s: usize) -> Tensor<4> {
-        if s == 1 {
-            return x;
+    /// The layout of the layers on `device`: channels-last on Flex.
+    pub fn of(device: &Device) -> Self {
+        if nhwc::runs_on(device) {
+            Self::Nhwc
+        } else {
+            Self::Nchw
         }
-        match self {
-            Self::Nchw => {
-                let [b, c, h, w] = x.dims();
+    }
+
+    /// A network input, `[batch, C, H, W]`, in this layout, each `s × s`
+    /// patch folded into channels, ordered (row in the patch, column in the
+    /// patch, input channel) in both layouts, so one set of weights means
+    /// the same on either path. One reordering copy at most.
+    pub fn prepare(self, x: Tensor<4>, s: usize) -> Tensor<4> {
+        let [b, c, h, w] = x.dims();
+        match (self, s) {
+            (Self::Nchw, 1) => x,
+            (Self::Nhwc, 1) => x.permute([0, 2, 3, 1]),
+            (Self::Nchw, _) => {
                 x.reshape([b, c, h / s, s, w / s, s]).permute([0, 3, 5, 1, 2, 4]).reshape([b, s * s * c, h / s, w / s])
             }
-            Self::Nhwc => {
-                let [b, h, w, c] = x.dims();
-                x.reshape([b, h / s, s, w / s, s, c]).permute([0, 1, 3, 2, 4, 5]).reshape([b, h / s, w / s, s * s * c])
+            (Self::Nhwc, _) => {
+                x.reshape([b, c, h / s, s, w / s, s]).permute([0, 2, 4, 3, 5, 1]).reshape([b, h / s, w / s, s * s * c])
             }
         }
     }
 
     /// The head's `s²` values of each position unfolded into its `s × s`
-    /// patch (the inverse of [`Self::space_to_depth`] for one channel):
+    /// patch (the inverse of [`Self::prepare`] for one channel):
     /// `[batch, 1, H, W]` (NCHW) or `[batch, H, W, 1]` (NHWC).
     fn depth_to_space(self, x: Tensor<4>, s: usize) -> Tensor<4> {
         if s == 1 {
@@ -337,18 +345,23 @@ impl Fcn {
     /// CPU (Flex) the layers run channels-last ([`ChannelOrder::Nhwc`]), elsewhere
     /// channels-first.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<3> {
-        let layout = if nhwc::runs_on(&x.device()) { ChannelOrder::Nhwc } else { ChannelOrder::Nchw };
+        let layout = ChannelOrder::of(&x.device());
         self.forward_in(x, layout)
     }
 
     /// [`Self::forward`] in the given layout (tests compare the two).
     pub fn forward_in(&self, x: Tensor<4>, layout: ChannelOrder) -> Tensor<3> {
-        let [batch, _, h, w] = x.dims();
-        let x = match layout {
-            ChannelOrder::Nchw => x,
-            ChannelOrder::Nhwc => x.permute([0, 2, 3, 1]),
-        };
-        let x = layout.space_to_depth(x, self.stride);
+        self.forward_prepared(layout.prepare(x, self.stride), layout)
+    }
+
+    /// The patch size this network folds its input by ([`FcnConfig::stride`]).
+    pub fn stride(&self) -> usize {
+        self.stride
+    }
+
+    /// [`Self::forward_in`] of an input already [`ChannelOrder::prepare`]d
+    /// (two networks of the same stride share one preparation).
+    pub(super) fn forward_prepared(&self, x: Tensor<4>, layout: ChannelOrder) -> Tensor<3> {
         let mut x = layout.conv(&self.stem, x, None, true);
         // The encoder's output at full, 1/2 and 1/4 resolution, for the skips.
         let n = self.encoder.len() / 4;
@@ -371,7 +384,14 @@ impl Fcn {
                 x = b.forward(x, layout);
             }
         }
-        layout.depth_to_space(x, self.stride).reshape([batch, h, w])
+        // One output channel: both layouts flatten to `[batch, H, W]`.
+        let x = layout.depth_to_space(x, self.stride);
+        let [batch, d1, d2, d3] = x.dims();
+        let (h, w) = match layout {
+            ChannelOrder::Nchw => (d2, d3),
+            ChannelOrder::Nhwc => (d1, d2),
+        };
+        x.reshape([batch, h, w])
     }
 }
 

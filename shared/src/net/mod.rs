@@ -123,7 +123,12 @@ impl PickPlaceNet {
 
     /// `x`: `[batch, C, H, W]` → (pick, place) Q values, each `[batch, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> (Tensor<3>, Tensor<3>) {
-        (self.pick.forward(x.clone()), self.place.forward(x))
+        let layout = fcn::ChannelOrder::of(&x.device());
+        let stride = self.pick.stride();
+        assert_eq!(stride, self.place.stride(), "both heatmaps' networks fold their input alike");
+        // One reordering of the input for both networks.
+        let x = layout.prepare(x, stride);
+        (self.pick.forward_prepared(x.clone(), layout), self.place.forward_prepared(x, layout))
     }
 
     /// Both heatmaps of one encoded observation.

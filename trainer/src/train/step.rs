@@ -61,7 +61,7 @@ pub struct StepConfig {
 /// place while holding), without gradients, from `target` (the online
 /// network when there is no target network).
 pub fn max_next_q(target: &PickPlaceNet, batch: &Batch, mask_invalid: bool, device: &Device) -> Vec<f32> {
-    let next = input_tensor(&batch.next_states, batch.len(), batch.shape, device);
+    let next = input_tensor(batch.next_states.clone(), batch.len(), batch.shape, device);
     let (pick, place) = target.forward(next);
     let b = batch.len() as i32;
     let row_max = |q: Tensor<3>| q.reshape([b, -1]).max_dim(1).into_data().try_into_vec::<f32>().expect("f32 Q values");
@@ -113,7 +113,7 @@ fn update(
         }
         let per = batch.shape.iter().product::<usize>();
         let states: Vec<f32> = idx.iter().flat_map(|&i| batch.states[i * per..(i + 1) * per].iter().copied()).collect();
-        let x = input_tensor(&states, idx.len(), batch.shape, &device);
+        let x = input_tensor(states, idx.len(), batch.shape, &device);
         let q_map = fcn.forward(x).reshape([idx.len() as i32, -1]);
         let pixels: Vec<usize> = idx.iter().map(|&i| batch.pixels[i]).collect();
         q_parts.push(chosen_q(q_map, &pixels));
@@ -145,9 +145,10 @@ pub fn huber(q: Tensor<1>, y: Tensor<1>, delta: f32) -> Tensor<1> {
     HuberLossConfig::new(delta).init().forward(q, y, Reduction::Mean)
 }
 
-/// `[n, C, H, W]` from row-major floats.
-pub fn input_tensor(data: &[f32], n: usize, [c, h, w]: [usize; 3], device: &Device) -> Tensor<4> {
-    Tensor::<4>::from_data(TensorData::new(data.to_vec(), [n, c, h, w]), device)
+/// `[n, C, H, W]` from row-major floats (taken, not copied: a batch at
+/// 320×160 is tens of megabytes).
+pub fn input_tensor(data: Vec<f32>, n: usize, [c, h, w]: [usize; 3], device: &Device) -> Tensor<4> {
+    Tensor::<4>::from_data(TensorData::new(data, [n, c, h, w]), device)
 }
 
 #[cfg(test)]
@@ -236,7 +237,7 @@ mod tests {
         assert!(max_next.iter().all(|m| m.abs() > 1e-3), "the network's outputs are not zero: {max_next:?}");
         let targets = td_targets(&batch.rewards, &batch.dones, &max_next, 0.7);
         for i in 0..n {
-            let x = input_tensor(&next_states[i * per..(i + 1) * per], 1, shape, &device);
+            let x = input_tensor(next_states[i * per..(i + 1) * per].to_vec(), 1, shape, &device);
             let (p, q) = net.forward(x);
             let mut all = p.into_data().try_into_vec::<f32>().expect("f32");
             all.extend(q.into_data().try_into_vec::<f32>().expect("f32"));
@@ -246,7 +247,7 @@ mod tests {
         // Masked: the max of the one heatmap valid in each next state.
         let masked = max_next_q(&net, &batch, true, &device);
         for i in 0..n {
-            let x = input_tensor(&next_states[i * per..(i + 1) * per], 1, shape, &device);
+            let x = input_tensor(next_states[i * per..(i + 1) * per].to_vec(), 1, shape, &device);
             let (p, q) = net.forward(x);
             let valid = if batch.next_holding[i] { q } else { p };
             let want = valid.into_data().try_into_vec::<f32>().expect("f32").into_iter().fold(f32::MIN, f32::max);
