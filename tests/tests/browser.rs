@@ -19,7 +19,6 @@ use dqrm_e2e::page::{timed, Lab, MIN_COLOURS, PATIENCE};
 use dqrm_e2e::webdriver::{base64_decode, png_stats};
 use dqrm_e2e::workspace_root;
 use dqrm_shared::api::{EpisodeFile, EpisodeFileList};
-use dqrm_shared::camera::Resolution;
 use dqrm_shared::env::{Action, Env, EnvConfig};
 use dqrm_shared::episode::{format_hash, parse_jsonl, rollout, Episode, Source};
 use dqrm_shared::seeds::train_seed;
@@ -64,10 +63,10 @@ fn page_loads(lab: &Lab) {
     lab.save_page("01-scene");
 }
 
-/// The world the lab's authoring panel simulates: stacking at the small
-/// camera resolution.
+/// The world the lab's authoring panel simulates: stacking at the paper's
+/// camera, 320×160, the shipped policies' resolution.
 fn authoring_config() -> EnvConfig {
-    EnvConfig::paper(TaskKind::Stack).with_resolution(Resolution::SMALL)
+    EnvConfig::paper(TaskKind::Stack)
 }
 
 /// The oracle's stacking episode from a training seed; the first seed from

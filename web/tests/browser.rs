@@ -5,7 +5,6 @@
 
 use dqrm_shared::episode::{format_hash, parse_jsonl};
 use dqrm_shared::net::checkpoint::CheckpointMeta;
-use dqrm_shared::net::encode_state;
 use dqrm_shared::rm::RewardMachine;
 use dqrm_shared::task::TaskKind;
 use dqrm_wasm_golden::episode_hash;
@@ -18,16 +17,16 @@ wasm_bindgen_test_configure!(run_in_browser);
 const GOLDEN: &str = include_str!("golden/episode-hashes.json");
 const META: &str = include_str!(concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../static/runs/stack__dqrm__0__default/checkpoints/step-100/checkpoint.json"
+    "/../static/runs/stack__dqrm__0__default/checkpoints/step-90/checkpoint.json"
 ));
 const WEIGHTS: &[u8] = include_bytes!(concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../static/runs/stack__dqrm__0__default/checkpoints/step-100/model.bpk"
+    "/../static/runs/stack__dqrm__0__default/checkpoints/step-90/model.bpk"
 ));
 const RM: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../static/runs/stack__dqrm__0__default/rm.json"));
 const EPISODES: &str = include_str!(concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../static/runs/stack__dqrm__0__default/episodes/eval-step-100.jsonl"
+    "/../static/runs/stack__dqrm__0__default/episodes/eval-step-90.jsonl"
 ));
 
 #[wasm_bindgen_test]
@@ -46,7 +45,8 @@ fn the_browsers_world_hashes_equal_the_native_ones_on_20_episodes_per_task() {
 fn the_shipped_policy_chooses_in_the_browser_what_it_chose_in_training() {
     let meta = CheckpointMeta::from_json(META).expect("checkpoint description");
     let net = meta.load(WEIGHTS, &burn::prelude::Device::flex()).expect("weights load");
-    let rm = RewardMachine::from_json(RM).expect("rm.json");
+    let older = (!meta.is_complete()).then(|| (RewardMachine::from_json(RM).expect("rm.json"), false));
+    let policy = meta.policy(older).expect("the description and the RM make a policy");
     let episodes = parse_jsonl(EPISODES).expect("episodes");
     let mut checked = 0;
     for episode in episodes.iter().take(5) {
@@ -54,10 +54,8 @@ fn the_shipped_policy_chooses_in_the_browser_what_it_chose_in_training() {
         for (k, recorded) in episode.steps.iter().enumerate() {
             timeline.seek(k).expect("seek");
             let env = timeline.env();
-            let u = rm.state_of(env.features());
-            let x = encode_state(&meta.input, meta.scheme, &rm, &env.frame().rgb, env.held_colour(), u);
-            let heatmaps = net.heatmaps(&meta.input, x, &burn::prelude::Device::flex());
-            let (action, q) = heatmaps.greedy();
+            let heatmaps = net.heatmaps(&meta.input, policy.observe(env), &burn::prelude::Device::flex());
+            let (action, q) = policy.greedy(&heatmaps, env);
             assert_eq!(action, recorded.action, "seed {} step {k}", episode.seed);
             let q_rec = recorded.q_value.expect("agents record Q");
             assert!((q - q_rec).abs() < 1e-4, "seed {} step {k}: Q {q} in the browser, {q_rec} natively", episode.seed);

@@ -40,7 +40,7 @@ pub fn start_app() {
 /// handlers, the 3D view, the frame loop, the server's lists.
 async fn start() -> Result<(), String> {
     io::adopt_token();
-    let mut app = App::new(TaskKind::Stack, Resolution::SMALL, train_seed(0));
+    let mut app = App::new(TaskKind::Stack, Resolution::PAPER, train_seed(0));
     let hash = dom::window().location().hash().unwrap_or_default();
     let mut link_error = None;
     if hash.len() > 1 {
