@@ -227,10 +227,11 @@ fn copy_tree(from: &Path, to: &Path) {
 fn runs_written_by_older_trainers_list_and_load_and_unreadable_ones_say_why() {
     let dir = tmp_dir("older-runs");
     let (repo, runs) = (Path::new(env!("CARGO_MANIFEST_DIR")).join(".."), dir.join("runs"));
-    // A run of the trainer before `skips` existed, and a shipped default
-    // run (version 1 config, metrics and checkpoint).
+    // A run of the trainer before `skips` existed, and the default run
+    // shipped until 2026-12-17 (version 1 config, metrics and checkpoint).
     copy_tree(&repo.join("trainer/tests/fixtures/runs-v1"), &runs);
-    copy_tree(&repo.join("static/runs/stack__dqrm__0__default"), &runs.join("stack__dqrm__0__default"));
+    let shipped = "trainer/tests/fixtures/shipped-v1/stack__dqrm__0__default";
+    copy_tree(&repo.join(shipped), &runs.join("stack__dqrm__0__default"));
     // A run of a newer trainer, and one whose config is cut short.
     let newer = runs.join("stack__dqrm__1__newer");
     std::fs::create_dir_all(&newer).expect("folder");

@@ -190,7 +190,12 @@ pub(crate) mod tests {
 
     /// The fixed-order oracle's stacking episode from `seed` at 64×32.
     pub(crate) fn oracle_episode(seed: u64) -> Episode {
-        let config = EnvConfig::paper(TaskKind::Stack).with_resolution(Resolution::SMALL);
+        oracle_episode_at(seed, Resolution::SMALL)
+    }
+
+    /// The oracle's stacking episode from `seed` at `resolution`.
+    pub(crate) fn oracle_episode_at(seed: u64, resolution: Resolution) -> Episode {
+        let config = EnvConfig::paper(TaskKind::Stack).with_resolution(resolution);
         let mut env = Env::new(config, seed);
         let mut oracle = (TaskKind::Stack.spec().oracle)(OracleOrder::Fixed, seed);
         rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order: OracleOrder::Fixed })

@@ -2,7 +2,7 @@ use dqrm_shared::net::checkpoint::CheckpointMeta;
 use dqrm_shared::rm::RewardMachine;
 
 use super::*;
-use crate::timeline::tests::oracle_episode as oracle;
+use crate::timeline::tests::{oracle_episode as oracle, oracle_episode_at};
 
 #[test]
 fn a_demonstration_by_clicks_is_uploadable_and_builds_an_rm() {
@@ -97,10 +97,12 @@ fn a_policy_for_another_scene_brings_its_own_and_reads_its_rm() {
 
 #[test]
 fn autoplay_acts_greedily_once_the_heatmaps_are_in_and_the_arm_has_stopped() {
-    let episode = oracle(1);
+    // The shipped policy's scenes are at its resolution, 320×160.
+    let episode = oracle_episode_at(1, Resolution::PAPER);
     let actions: Vec<_> = episode.actions().collect();
     let mut app = App::new(TaskKind::Stack, Resolution::SMALL, 1);
     app.set_policy(shipped_policy());
+    assert_eq!(app.timeline.config().resolution, Resolution::PAPER);
     assert_eq!(app.advance(0.0), Advance::Idle, "nothing plays yet");
     app.autoplay = true;
     let mut now = 0.0;
