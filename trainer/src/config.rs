@@ -129,6 +129,16 @@ pub struct TrainConfig {
     /// δ of the Huber loss.
     #[arg(long, default_value_t = 1.0)]
     pub huber_delta: f32,
+    /// Large-margin loss on demonstrations (DQfD, Hester et al. 2018): for
+    /// each demonstration in a batch, `max over the pixels of its
+    /// primitive's heatmap of (Q + margin, 0 at the demonstrated pixel) −
+    /// Q(demonstrated pixel)` is added to the loss, so the demonstrated
+    /// pixel must beat every other one by `margin`. 0 (default; the paper)
+    /// adds nothing. Kitting's failures come from picks a few pixels off the
+    /// block's centre (docs/RESULTS.md).
+    #[arg(long, default_value_t = 0.0)]
+    #[serde(default)]
+    pub demo_margin: f32,
     /// Counterfactual experience: store each transition for every RM state
     /// (QRM/CRM); off by default, an ablation.
     #[arg(long, default_value_t = false)]
@@ -194,6 +204,7 @@ impl TrainConfig {
         let check = |ok: bool, msg: &str| if ok { Ok(()) } else { Err(msg.to_string()) };
         check((0.0..=1.0).contains(&self.epsilon), "--epsilon must be in [0, 1]")?;
         check(self.gamma > 0.0 && self.gamma <= 1.0, "--gamma must be in (0, 1]")?;
+        check(self.demo_margin >= 0.0 && self.demo_margin.is_finite(), "--demo-margin must be 0 or more")?;
         check(self.lr > 0.0 && self.lr.is_finite(), "--lr must be positive")?;
         check(self.batch_size >= 2, "--batch-size must be at least 2")?;
         check(self.train_every >= 1, "--train-every must be at least 1")?;

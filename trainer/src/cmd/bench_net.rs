@@ -29,9 +29,10 @@ pub fn run(config: &FcnConfig, res: Resolution, batch: usize, reps: usize, devic
         rewards: (0..batch).map(|i| (i % 7) as f32 / 7.0 - 0.5).collect(),
         dones: (0..batch).map(|i| i % 10 == 0).collect(),
         next_holding: vec![false; batch],
+        demos: batch / 2,
         shape: [channels, h, w],
     };
-    let step = StepConfig { gamma: 0.7, lr: 1e-5, huber_delta: 1.0, mask_invalid: false };
+    let step = StepConfig { gamma: 0.7, lr: 1e-5, huber_delta: 1.0, mask_invalid: false, demo_margin: 0.0 };
     let mut times = vec![];
     for i in 0..reps + 2 {
         let t0 = Instant::now();

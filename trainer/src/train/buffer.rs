@@ -100,23 +100,29 @@ impl ReplayBuffer {
     }
 }
 
-/// A batch drawn evenly from the demonstration and exploration buffers (as
-/// many from exploration as it can give while it fills, the rest from the
-/// demonstrations).
+/// How many of a batch of `batch` [`sample_even`] draws from the
+/// demonstrations (they come first): half, or all of it from the one
+/// buffer that is not empty.
+pub fn demo_share(demos: &ReplayBuffer, explore: &ReplayBuffer, batch: usize) -> usize {
+    if explore.is_empty() {
+        batch
+    } else if demos.is_empty() {
+        0
+    } else {
+        batch - batch / 2
+    }
+}
+
+/// A batch drawn evenly from the demonstration and exploration buffers,
+/// the [`demo_share`] from the demonstrations first.
 pub fn sample_even<'a>(
     demos: &'a ReplayBuffer,
     explore: &'a ReplayBuffer,
     batch: usize,
     rng: &mut ChaCha8Rng,
 ) -> Vec<&'a Transition> {
-    let from_explore = if explore.is_empty() {
-        0
-    } else if demos.is_empty() {
-        batch
-    } else {
-        batch / 2
-    };
-    let mut out = demos.sample(batch - from_explore, rng);
+    let mut out = demos.sample(demo_share(demos, explore, batch), rng);
+    let from_explore = batch - out.len();
     out.extend(explore.sample(from_explore, rng));
     out
 }

@@ -16,7 +16,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::agent::Agent;
-use super::buffer::{sample_even, ReplayBuffer, Transition};
+use super::buffer::{demo_share, sample_even, ReplayBuffer, Transition};
 use super::eval::{evaluate, EvalResult};
 use super::resume::{explore_transitions, ExploreLog, LoggedEpisode, LoopState};
 use super::step::{train_step, Batch, StepConfig};
@@ -119,6 +119,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
         lr: config.lr,
         huber_delta: config.huber_delta,
         mask_invalid: config.mask_invalid,
+        demo_margin: config.demo_margin,
     };
     let mut env = Env::new(env_config, explore_seed(0));
     let pb = bar(config.batch_steps, "train");
@@ -145,8 +146,8 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
             progress.env_steps += 1;
 
             if progress.env_steps % config.train_every == 0 {
-                let batch =
-                    encode_batch(&agent, &sample_even(&demo_buffer, &explore_buffer, config.batch_size, &mut rng));
+                let sample = sample_even(&demo_buffer, &explore_buffer, config.batch_size, &mut rng);
+                let batch = encode_batch(&agent, &sample, demo_share(&demo_buffer, &explore_buffer, config.batch_size));
                 let stats;
                 let step_config = StepConfig { lr: config.lr_at(progress.batch_steps), ..step_config };
                 (net, stats) = train_step(net, target.as_ref(), &mut optimizer, &batch, step_config);
@@ -355,8 +356,9 @@ fn demo_transitions(agent: &Agent, env_config: EnvConfig, demo: &Episode) -> Vec
     out
 }
 
-/// Encodes sampled transitions into a batch.
-fn encode_batch(agent: &Agent, sample: &[&Transition]) -> Batch {
+/// Encodes sampled transitions into a batch, the first `demos` of them
+/// demonstrations.
+fn encode_batch(agent: &Agent, sample: &[&Transition], demos: usize) -> Batch {
     let (spec, input) = (&agent.spec, &agent.spec.input);
     let res = input.resolution;
     let mut states = Vec::with_capacity(sample.len() * input.len());
@@ -373,6 +375,7 @@ fn encode_batch(agent: &Agent, sample: &[&Transition]) -> Batch {
         rewards: sample.iter().map(|t| t.reward).collect(),
         dones: sample.iter().map(|t| t.terminal).collect(),
         next_holding: sample.iter().map(|t| t.next_held.is_some()).collect(),
+        demos,
         shape: [input.channels(), res.height as usize, res.width as usize],
     }
 }

@@ -21,6 +21,9 @@ pub struct Batch {
     /// Whether the gripper holds a block in each next state (what masking
     /// invalid primitives in the targets needs).
     pub next_holding: Vec<bool>,
+    /// The first `demos` samples are demonstrations (what the margin loss
+    /// needs).
+    pub demos: usize,
     /// `[C, H, W]`.
     pub shape: [usize; 3],
 }
@@ -54,6 +57,8 @@ pub struct StepConfig {
     /// The targets' max only over the primitive valid in the next state
     /// (`TrainConfig::mask_invalid`, which also masks the acting policy).
     pub mask_invalid: bool,
+    /// `TrainConfig::demo_margin`: 0 adds no margin loss.
+    pub demo_margin: f32,
 }
 
 /// The max over both heatmaps of each next state (with `mask_invalid`, over
@@ -105,6 +110,7 @@ fn update(
 
     // Q of the chosen pixel, each sample through the network of its primitive.
     let mut q_parts = vec![];
+    let mut margin_parts = vec![];
     let mut y = vec![];
     for (primitive, fcn) in [(Primitive::Pick, &net.pick), (Primitive::Place, &net.place)] {
         let idx: Vec<usize> = (0..batch.len()).filter(|&i| batch.primitives[i] == primitive).collect();
@@ -116,12 +122,24 @@ fn update(
         let x = input_tensor(states, idx.len(), batch.shape, &device);
         let q_map = fcn.forward(x).reshape([idx.len() as i32, -1]);
         let pixels: Vec<usize> = idx.iter().map(|&i| batch.pixels[i]).collect();
+        let demo_rows: Vec<usize> = (0..idx.len()).filter(|&k| idx[k] < batch.demos).collect();
+        if config.demo_margin > 0.0 && !demo_rows.is_empty() {
+            let demo_pixels: Vec<usize> = demo_rows.iter().map(|&k| pixels[k]).collect();
+            let rows = Tensor::<1, Int>::from_data(
+                TensorData::new(demo_rows.iter().map(|&k| k as i64).collect::<Vec<_>>(), [demo_rows.len()]),
+                &device,
+            );
+            margin_parts.push(margin_loss(q_map.clone().select(0, rows), &demo_pixels, config.demo_margin));
+        }
         q_parts.push(chosen_q(q_map, &pixels));
         y.extend(idx.iter().map(|&i| targets[i]));
     }
     let q = Tensor::cat(q_parts, 0);
     let y = Tensor::<1>::from_data(TensorData::new(y.clone(), [y.len()]), &device);
-    let loss = huber(q.clone(), y.clone(), config.huber_delta);
+    let mut loss = huber(q.clone(), y.clone(), config.huber_delta);
+    if !margin_parts.is_empty() {
+        loss = loss + Tensor::cat(margin_parts, 0).mean();
+    }
     let stats = StepStats {
         loss: loss.clone().into_scalar::<f32>(),
         mean_q: q.clone().mean().into_scalar::<f32>(),
@@ -138,6 +156,20 @@ pub fn chosen_q(q_map: Tensor<2>, pixels: &[usize]) -> Tensor<1> {
     let idx: Vec<i64> = pixels.iter().map(|&p| p as i64).collect();
     let idx = Tensor::<2, Int>::from_data(TensorData::new(idx, [pixels.len(), 1]), &device);
     q_map.gather(1, idx).reshape([pixels.len()])
+}
+
+/// DQfD's large-margin loss of demonstrations, per row of `q_map` (`[n,
+/// H·W]`, one heatmap each): `max_j (Q_j + margin·[j ≠ a]) − Q_a`, with `a`
+/// the demonstrated pixel. 0 once `a` beats every other pixel by `margin`.
+pub fn margin_loss(q_map: Tensor<2>, pixels: &[usize], margin: f32) -> Tensor<1> {
+    let [n, hw] = q_map.dims();
+    let mut margins = vec![margin; n * hw];
+    for (row, &p) in pixels.iter().enumerate() {
+        margins[row * hw + p] = 0.0;
+    }
+    let margins = Tensor::<2>::from_data(TensorData::new(margins, [n, hw]), &q_map.device());
+    let best = (q_map.clone() + margins).max_dim(1).reshape([n]);
+    best - chosen_q(q_map, pixels)
 }
 
 /// Mean Huber loss.
@@ -187,6 +219,27 @@ mod tests {
         }
     }
 
+    #[test]
+    fn the_margin_loss_is_dqfds_and_vanishes_once_the_demonstration_wins_by_the_margin() {
+        let device = Device::flex().autodiff();
+        let rows = [[0.0f32, 0.3, -0.2, 0.1], [0.5, 0.0, 0.1, 0.2]];
+        let q_map = Tensor::<2>::from_data(TensorData::new(rows.concat(), [2, 4]), &device).require_grad();
+        let (pixels, margin) = ([1, 0], 0.25);
+        let got = margin_loss(q_map.clone(), &pixels, margin).into_data().try_into_vec::<f32>().expect("f32");
+        // Written out: max_j (Q_j + margin·[j ≠ a]) − Q_a.
+        for (row, (&a, got)) in rows.iter().zip(pixels.iter().zip(&got)) {
+            let best = (0..4).map(|j| row[j] + if j == a { 0.0 } else { margin }).fold(f32::NEG_INFINITY, f32::max);
+            assert!((got - (best - row[a])).abs() < 1e-6, "{got} vs {}", best - row[a]);
+        }
+        // Row 1's demonstration (0.5) beats the others by 0.3 > 0.25: nothing to learn there.
+        assert!(got[1].abs() < 1e-6);
+        let grads = margin_loss(q_map.clone(), &pixels, margin).sum().backward();
+        let g = q_map.grad(&grads).expect("grad").into_data().try_into_vec::<f32>().expect("f32");
+        // Row 0: the demonstrated pixel up, the best rival (0.1 + 0.25 at column 3 ≥ 0.3 + 0) down.
+        assert_eq!(&g[..4], &[0.0, -1.0, 0.0, 1.0]);
+        assert!(g[4..].iter().all(|&v| v == 0.0));
+    }
+
     /// A network whose heatmaps are not all zero (a fresh one's are, by
     /// its zero-initialised heads): a few large Adam steps towards random
     /// targets at random pixels.
@@ -194,7 +247,7 @@ mod tests {
         let device = Device::flex().autodiff();
         let mut net = PickPlaceNet::new(&dqrm_shared::net::FcnConfig::new(4).with_base(4), &device);
         let mut optimizer = crate::train::adam::optimizer();
-        let config = StepConfig { gamma: 0.7, lr: 0.05, huber_delta: 1.0, mask_invalid: false };
+        let config = StepConfig { gamma: 0.7, lr: 0.05, huber_delta: 1.0, mask_invalid: false, demo_margin: 0.0 };
         let pixels = batch.shape[1] * batch.shape[2];
         for round in 0..4 {
             let pushed = Batch {
@@ -207,6 +260,7 @@ mod tests {
                 rewards: (0..batch.len()).map(|i| if (i + round) % 3 == 0 { 1.0 } else { -1.0 }).collect(),
                 dones: vec![true; batch.len()],
                 next_holding: vec![false; batch.len()],
+                demos: 0,
                 shape: batch.shape,
             };
             net = train_step(net, None, &mut optimizer, &pushed, config).0;
@@ -229,6 +283,7 @@ mod tests {
             rewards: vec![0.5, -0.1, 0.0, 0.2, -0.3],
             dones: vec![true, false, false, true, false],
             next_holding: vec![false, true, false, true, true],
+            demos: 0,
             shape,
         };
         let net = trained_net(&batch);
