@@ -17,13 +17,14 @@ cargo build --release -q -p dqrm-trainer
 trainer=target/release/trainer
 
 # The shipped runs: today's defaults at the paper's camera, 320×160 (the
-# CPU preset's network at stride 4). Those shipped before 2026-12-17 were
+# CPU preset's network at stride 4); kitting with DQfD's margin loss on its
+# demonstrations (docs/RESULTS.md). Those shipped before 2026-12-17 were
 # 64×32 runs with "--mask-invalid false --initial-q 0 --lr 3e-3
 # --lr-warmup 0" (git history of static/runs/).
 paper="--resolution 320x160 --variant dqrm --seed 0 --demos 10"
 declare -A settings=(
   [stack]="$paper --batch-steps 100 --eval-every 10 --checkpoint-every 10"
-  [kitting]="$paper --batch-steps 1000 --eval-every 20 --checkpoint-every 20"
+  [kitting]="$paper --demo-margin 0.05 --batch-steps 1000 --eval-every 20 --checkpoint-every 20"
 )
 
 package() {  # package RUN TASK
