@@ -275,8 +275,13 @@ fn figure_heatmaps_draws_a_row_per_state_and_two_columns_per_checkpoint() {
     assert!(run.status.success(), "{}", stderr(&run));
     let printed = String::from_utf8_lossy(&run.stdout);
     assert_eq!(printed.lines().filter(|l| l.starts_with("state ")).count(), 6, "{printed}");
-    // 5 panels of 64 × 32 with 4-pixel gaps, 6 rows, then × 2.
-    assert_eq!(png_size(&out), ((5 * 64 + 4 * 4) * 2, (6 * 32 + 5 * 4) * 2));
+    // 5 panels of the run's camera (64 × 32 unless its config says) with
+    // 4-pixel gaps, 6 rows, then × 2.
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(kitting.join("config.json")).expect("config")).expect("JSON");
+    let side = |k: &str, default: u32| config["resolution"][k].as_u64().map_or(default, |v| v as u32);
+    let (w, h) = (side("width", 64), side("height", 32));
+    assert_eq!(png_size(&out), ((5 * w + 4 * 4) * 2, (6 * h + 5 * 4) * 2));
     let mixed = trainer(&["figure", "heatmaps", "--checkpoints", k, s, "--out", o]);
     assert!(
         !mixed.status.success() && stderr(&mixed).contains("the first checkpoint is kitting"),
