@@ -185,13 +185,7 @@ impl TrainConfig {
 
     /// The network of each heatmap for `in_channels` inputs.
     pub fn fcn(&self, in_channels: usize) -> dqrm_shared::net::FcnConfig {
-        let preset = self.preset.fcn(in_channels, self.resolution());
-        let (base, blocks, skips, stride) = (preset.base, preset.blocks, preset.skips, preset.stride);
-        preset
-            .with_base(self.base.unwrap_or(base))
-            .with_blocks(self.blocks.unwrap_or(blocks))
-            .with_skips(self.skips.unwrap_or(skips))
-            .with_stride(self.stride.unwrap_or(stride))
+        self.preset.fcn(in_channels, self.resolution()).overridden(self.base, self.blocks, self.skips, self.stride)
     }
 
     /// The paper gives DQN the held-block channel in kitting only.
@@ -212,14 +206,8 @@ impl TrainConfig {
         check(self.eval_every >= 1 && self.eval_episodes >= 1, "--eval-every and --eval-episodes must be at least 1")?;
         check(self.checkpoint_every >= 1, "--checkpoint-every must be at least 1")?;
         check(self.demos >= 1 || !self.demos_from.is_empty(), "an RM needs demonstrations: --demos 1 or more")?;
-        let stride = self.fcn(1).stride;
-        check(matches!(stride, 1 | 2 | 4), "--stride must be 1, 2 or 4")?;
         let res = self.resolution();
-        check(
-            res.width.is_multiple_of(8 * stride as u32) && res.height.is_multiple_of(8 * stride as u32),
-            "the network needs a resolution divisible by 8 × its stride (--stride)",
-        )?;
-        Ok(())
+        self.fcn(1).check_input(res.width, res.height)
     }
 }
 

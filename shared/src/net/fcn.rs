@@ -72,6 +72,38 @@ impl FcnConfig {
     pub fn with_stride(self, stride: usize) -> Self {
         Self { stride, ..self }
     }
+
+    /// This config with each given setting in place of its own (a command
+    /// line's `--base`, `--blocks`, `--skips`, `--stride` over a preset).
+    pub fn overridden(
+        self,
+        base: Option<usize>,
+        blocks: Option<usize>,
+        skips: Option<bool>,
+        stride: Option<usize>,
+    ) -> Self {
+        Self {
+            base: base.unwrap_or(self.base),
+            blocks: blocks.unwrap_or(self.blocks),
+            skips: skips.unwrap_or(self.skips),
+            stride: stride.unwrap_or(self.stride),
+            ..self
+        }
+    }
+
+    /// Whether this network takes `w × h` images: a stride of 1, 2 or 4,
+    /// and both sides multiples of 8 × the stride (the encoder halves
+    /// three times after the fold); what to change if not.
+    pub fn check_input(&self, w: u32, h: u32) -> Result<(), String> {
+        if !matches!(self.stride, 1 | 2 | 4) {
+            return Err(format!("stride {}: the network takes 1, 2 or 4 (--stride)", self.stride));
+        }
+        let cell = 8 * self.stride as u32;
+        if !(w.is_multiple_of(cell) && h.is_multiple_of(cell)) {
+            return Err(format!("{w}x{h} is not divisible by 8 × the stride {} (--stride, --resolution)", self.stride));
+        }
+        Ok(())
+    }
 }
 
 /// A bottleneck residual block: 1×1 → ReLU → 3×3 → ReLU → 1×1, plus a 1×1

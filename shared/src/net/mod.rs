@@ -56,10 +56,10 @@ impl NetPreset {
         match self {
             Self::Paper => 1,
             Self::Cpu => {
-                let fits = |s: &u32| res.width.is_multiple_of(8 * s) && res.height.is_multiple_of(8 * s);
-                let valid: Vec<u32> = [1, 2, 4].into_iter().filter(fits).collect();
-                let narrow = valid.iter().find(|&&s| res.width / s <= 80);
-                narrow.or(valid.last()).map_or(1, |&s| s as usize)
+                let fits = |&s: &usize| FcnConfig::new(1).with_stride(s).check_input(res.width, res.height).is_ok();
+                let valid: Vec<usize> = [1, 2, 4].into_iter().filter(fits).collect();
+                let narrow = valid.iter().find(|&&s| res.width as usize / s <= 80);
+                narrow.or(valid.last()).copied().unwrap_or(1)
             }
         }
     }
@@ -221,6 +221,9 @@ mod tests {
         // 96×48 is not divisible by 8·4: stride 2 leaves a grid of 48.
         assert_eq!([stride(96, 48), stride(128, 64), stride(640, 320)], [2, 2, 4]);
         assert_eq!(NetPreset::Paper.stride(Resolution::PAPER), 1);
+        let err = FcnConfig::new(6).with_stride(4).check_input(96, 48).expect_err("48 is not a multiple of 32");
+        assert!(err.contains("not divisible by 8 × the stride 4"), "{err}");
+        assert!(FcnConfig::new(6).with_stride(3).check_input(96, 48).expect_err("stride 3").contains("1, 2 or 4"));
         // At 320×160 the body runs at 80×40, 16× fewer positions; with the
         // wider stem and head, 213.6 MMACs per image become 22.8.
         let at = |s| NetPreset::Cpu.fcn(6, Resolution::PAPER).with_stride(s).macs(160, 320);

@@ -67,20 +67,8 @@ pub fn run(args: Args) -> Result<()> {
         Suite::World => world(&args),
         Suite::Net => {
             let res = args.res.unwrap_or(args.preset.resolution());
-            let preset = args.preset.fcn(args.in_ch, res);
-            let config = preset
-                .clone()
-                .with_base(args.base.unwrap_or(preset.base))
-                .with_blocks(args.blocks.unwrap_or(preset.blocks))
-                .with_skips(args.skips.unwrap_or(preset.skips))
-                .with_stride(args.stride.unwrap_or(preset.stride));
-            anyhow::ensure!(matches!(config.stride, 1 | 2 | 4), "--stride must be 1, 2 or 4");
-            let cell = 8 * config.stride as u32;
-            anyhow::ensure!(
-                res.width.is_multiple_of(cell) && res.height.is_multiple_of(cell),
-                "{res} is not divisible by 8 × the stride {}",
-                config.stride
-            );
+            let config = args.preset.fcn(args.in_ch, res).overridden(args.base, args.blocks, args.skips, args.stride);
+            config.check_input(res.width, res.height).map_err(anyhow::Error::msg)?;
             super::bench_net::run(&config, res, args.batch, args.reps, &burn::prelude::Device::flex())
         }
     }
