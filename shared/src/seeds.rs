@@ -11,6 +11,10 @@ pub const MAX_SEED: u64 = (1 << 53) - 1;
 /// (oracle demonstrations start at 0), so the two never share a scene.
 pub const EXPLORE_SEED_START: u64 = 500_000;
 
+/// The abstract-state classifier's episodes (`trainer classify`) use
+/// training seeds from here on, apart from demonstrations and exploration.
+pub const CLASSIFY_SEED_START: u64 = 200_000;
+
 /// The `i`-th training seed.
 pub fn train_seed(i: u64) -> u64 {
     assert!(i < TEST_SEED_START, "training seed index {i} would overlap the test seeds");
@@ -29,6 +33,11 @@ pub fn is_test_seed(seed: u64) -> bool {
 /// The `i`-th exploration episode's seed.
 pub fn explore_seed(i: u64) -> u64 {
     train_seed(EXPLORE_SEED_START + i)
+}
+
+/// The `i`-th classifier episode's seed.
+pub fn classify_seed(i: u64) -> u64 {
+    train_seed(CLASSIFY_SEED_START + i)
 }
 
 /// A training seed for a fresh scene in the lab, from a uniform draw

@@ -10,6 +10,17 @@ use dqrm_shared::rm::{RewardScheme, PAPER_GAMMA};
 use dqrm_shared::task::{OracleOrder, TaskKind};
 use serde::{Deserialize, Serialize};
 
+/// Where a training run's abstract states come from ([`TrainConfig::labels`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Labels {
+    /// The simulator's propositions (the paper).
+    #[default]
+    Simulator,
+    /// A trained abstract-state classifier's.
+    Learned,
+}
+
 /// A training run's configuration. Where the paper is silent the choice is
 /// stated on the field.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
@@ -139,6 +150,16 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 0.0)]
     #[serde(default)]
     pub demo_margin: f32,
+    /// Weight averaging of the policy (Nikishin et al. 2018): the policy
+    /// that is evaluated and saved in checkpoints is an exponential moving
+    /// average of the online network's weights, `average ← decay·average +
+    /// (1 − decay)·online` after every batch update, while exploration and
+    /// the TD targets use the online network. 0 (default; the paper)
+    /// evaluates and saves the online network itself. The online network is
+    /// saved beside it (`online.bpk`) for resumes.
+    #[arg(long, default_value_t = 0.0)]
+    #[serde(default)]
+    pub policy_average: f32,
     /// Counterfactual experience: store each transition for every RM state
     /// (QRM/CRM); off by default, an ablation.
     #[arg(long, default_value_t = false)]
@@ -150,6 +171,19 @@ pub struct TrainConfig {
     /// loops of invalid primitives (docs/RESULTS.md, "Learning that holds").
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub mask_invalid: bool,
+    /// Where the agent's abstract states (its RM state and the rewards of
+    /// the shaping) come from: `simulator` (the paper: the simulator's
+    /// propositions) or `learned` (a classifier of the camera image and the
+    /// held-block sensor, `--classifier`, made by `trainer classify`). The
+    /// RM is built from the demonstrations' recorded labels, and success
+    /// and episode ends are the simulator's, either way.
+    #[arg(long, value_enum, default_value_t = Labels::Simulator)]
+    #[serde(default)]
+    pub labels: Labels,
+    /// The classifier folder `--labels learned` reads.
+    #[arg(long)]
+    #[serde(default)]
+    pub classifier: Option<PathBuf>,
     /// Device: flex (pure-Rust CPU) or wgpu (GPU, needs `--features gpu`).
     #[arg(long, default_value = "flex")]
     pub device: String,
@@ -199,6 +233,10 @@ impl TrainConfig {
         check((0.0..=1.0).contains(&self.epsilon), "--epsilon must be in [0, 1]")?;
         check(self.gamma > 0.0 && self.gamma <= 1.0, "--gamma must be in (0, 1]")?;
         check(self.demo_margin >= 0.0 && self.demo_margin.is_finite(), "--demo-margin must be 0 or more")?;
+        check(
+            (0.0..1.0).contains(&self.policy_average),
+            "--policy-average must be in [0, 1): 0 is off, 0.95 averages over about 20 batch updates",
+        )?;
         check(self.lr > 0.0 && self.lr.is_finite(), "--lr must be positive")?;
         check(self.batch_size >= 2, "--batch-size must be at least 2")?;
         check(self.train_every >= 1, "--train-every must be at least 1")?;
@@ -206,6 +244,13 @@ impl TrainConfig {
         check(self.eval_every >= 1 && self.eval_episodes >= 1, "--eval-every and --eval-episodes must be at least 1")?;
         check(self.checkpoint_every >= 1, "--checkpoint-every must be at least 1")?;
         check(self.demos >= 1 || !self.demos_from.is_empty(), "an RM needs demonstrations: --demos 1 or more")?;
+        match (self.labels, &self.classifier) {
+            (Labels::Learned, None) => {
+                return Err("--labels learned needs --classifier DIR (made by `trainer classify`)".into())
+            }
+            (Labels::Simulator, Some(_)) => return Err("--classifier is read only with --labels learned".into()),
+            _ => {}
+        }
         let res = self.resolution();
         self.fcn(1).check_input(res.width, res.height)
     }

@@ -1,6 +1,7 @@
 //! `trainer`: DQRM Lab's command-line tool. `main` only parses and
 //! dispatches; each command lives in `cmd/`.
 
+mod classify;
 mod cmd;
 mod config;
 mod demos;
@@ -42,6 +43,9 @@ enum Command {
     Heatmap(cmd::heatmap::Args),
     /// The paper's figures from checkpoints (`figure heatmaps`).
     Figure(cmd::figure::Args),
+    /// Train the abstract-state classifier (a learned labelling function)
+    /// and report its accuracy on held-out seeds.
+    Classify(cmd::classify::Args),
     /// Build and inspect reward machines.
     Rm(cmd::rm::Args),
     /// Benchmark the world (physics, rendering, episodes).
@@ -73,6 +77,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Compare(args) => cmd::compare::run(args),
         Command::Heatmap(args) => cmd::heatmap::run(args),
         Command::Figure(args) => cmd::figure::run(args),
+        Command::Classify(args) => cmd::classify::run(args),
         Command::Rm(args) => cmd::rm::run(args),
         Command::Bench(args) => cmd::bench::run(args),
         Command::Serve(args) => cmd::serve::run(args),

@@ -170,7 +170,8 @@ fn train_writes_a_complete_run_that_eval_loads_and_resume_continues() {
 /// A run stopped after any checkpoint and resumed ends bit for bit as the
 /// uninterrupted run: the exploration RNG, the replay buffer (refilled by
 /// replaying the logged episodes; small here, so it wraps), the target
-/// network and Adam all continue where they stood.
+/// network, the policy's weight average and Adam all continue where they
+/// stood.
 #[test]
 fn a_resumed_run_ends_exactly_as_the_uninterrupted_one() {
     let dir = tmp_dir("exact-resume");
@@ -180,11 +181,15 @@ fn a_resumed_run_ends_exactly_as_the_uninterrupted_one() {
         "train", "--task", "kitting", "--variant", "dqrm", "--demos", "2", "--base", "4", "--batch-size", "8",
         "--batch-steps", "12", "--eval-every", "3", "--eval-episodes", "1", "--checkpoint-every", "1",
         "--explore-buffer", "20", "--target-update-every", "5", "--counterfactual",
+        "--policy-average", "0.8", "--demo-margin", "0.05",
         "--runs-dir", runs.to_str().expect("utf-8"),
     ];
     let out = trainer(&args);
     assert!(out.status.success(), "{}", stderr(&out));
     let whole = std::fs::read_dir(&runs).expect("runs").next().expect("one run").expect("entry").path();
+    let file = |run: &Path, name: &str| std::fs::read(run.join("checkpoints/step-12").join(name)).expect(name);
+    // The saved policy is the weight average, the online network beside it.
+    assert!(file(&whole, "model.bpk") != file(&whole, "online.bpk"), "the average differs from the online network");
     let mut steps: Vec<u64> = std::fs::read_dir(whole.join("checkpoints"))
         .expect("checkpoints")
         .filter_map(|e| e.ok()?.file_name().to_str()?.strip_prefix("step-")?.parse().ok())
@@ -204,8 +209,9 @@ fn a_resumed_run_ends_exactly_as_the_uninterrupted_one() {
         assert!(out.status.success(), "{}", stderr(&out));
         assert!(stderr(&out).contains(&format!("resuming at batch step {stop}")), "{}", stderr(&out));
         assert_eq!(deterministic_metrics(&cut), deterministic_metrics(&whole), "metrics after a stop at {stop}");
-        let weights = |run: &Path| std::fs::read(run.join("checkpoints/step-12/model.bpk")).expect("final weights");
-        assert!(weights(&cut) == weights(&whole), "final weights after a stop at {stop}");
+        for name in ["model.bpk", "online.bpk", "target.bpk"] {
+            assert!(file(&cut, name) == file(&whole, name), "final {name} after a stop at {stop}");
+        }
     }
 }
 

@@ -1,7 +1,9 @@
 //! Learning, asserted (issue 4): a fixed budget of DQRM batch steps on
 //! stacking reaches at least 80% greedy success on 20 held-out test seeds,
-//! and the default runs shipped in `static/runs/` still load into today's
-//! network and reach the success recorded beside them.
+//! the default runs shipped in `static/runs/` still load into today's
+//! network and reach the success recorded beside them, and the
+//! abstract-state classifier learns stacking's abstract states well enough
+//! for DQRM to learn with its labels instead of the simulator's.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -43,12 +45,7 @@ fn dqrm_learns_stacking_within_a_fixed_budget() {
         "--runs-dir", runs.to_str().expect("utf-8"),
     ]);
     let run = std::fs::read_dir(&runs).expect("runs folder").next().expect("one run").expect("entry").path();
-    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
-    let last_eval: serde_json::Value = metrics
-        .lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .rfind(|m| m.get("charts/success_rate").is_some())
-        .expect("the run evaluates at its end");
+    let last_eval = last_eval(&run);
     assert_eq!(last_eval["batch_step"].as_u64(), Some(BUDGET.parse().expect("number")));
     let success = last_eval["charts/success_rate"].as_f64().expect("a rate");
     assert!(
@@ -80,4 +77,58 @@ fn shipped_default_checkpoints_load_and_succeed() {
         // issue's bar, not bit equality with the recorded rate.
         assert!(success >= 0.9, "{task}: the shipped checkpoint reached {success} today, {recorded} when recorded");
     }
+}
+
+/// `trainer classify` on a budget (a small encoder, 100 episodes, 800
+/// updates: 94% here), then DQRM with its labels (`--labels learned`): the
+/// simulator only judges success. With the classifier of 200 episodes and
+/// 1,500 updates (96.6%) the same run holds 100% from batch step 41 on
+/// (docs/RESULTS.md).
+#[test]
+fn dqrm_learns_stacking_with_a_learned_labelling_function() {
+    let dir = std::env::temp_dir().join(format!("dqrm-learned-labels-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (classifier, runs) = (dir.join("classifier"), dir.join("runs"));
+    let s = |p: &Path| p.to_str().expect("utf-8").to_string();
+    #[rustfmt::skip]
+    trainer(&[
+        "classify", "--task", "stack", "--episodes", "100", "--batch-steps", "800", "--base", "4",
+        "--out", &s(&classifier),
+    ]);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(classifier.join("report.json")).expect("report")).expect("json");
+    let accuracy = report["test_accuracy"].as_f64().expect("an accuracy");
+    assert!(accuracy >= 0.85, "the stacking classifier got {accuracy} of its held-out images right; 0.85 expected");
+    assert!(report["test_images"].as_u64().expect("a count") >= 60, "{report}");
+    #[rustfmt::skip]
+    trainer(&[
+        "train", "--task", "stack", "--variant", "dqrm", "--batch-steps", BUDGET, "--eval-every", "1000000",
+        "--labels", "learned", "--classifier", &s(&classifier), "--runs-dir", &s(&runs),
+    ]);
+    let run = std::fs::read_dir(&runs).expect("runs folder").next().expect("one run").expect("entry").path();
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).expect("config")).expect("json");
+    assert_eq!(config["labels"], "learned", "{config}");
+    let success = last_eval(&run)["charts/success_rate"].as_f64().expect("a rate");
+    assert!(success >= 0.8, "DQRM with learned labels reached {success} after {BUDGET} batch steps; 0.8 expected");
+    // A classifier of another task is refused, saying which.
+    let out = Command::new(env!("CARGO_BIN_EXE_trainer"))
+        .args(["train", "--task", "kitting", "--labels", "learned", "--classifier", &s(&classifier)])
+        .args(["--batch-steps", "1", "--runs-dir", &s(&runs)])
+        .output()
+        .expect("trainer should start");
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("classifies stack"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The last evaluation record a run logged.
+fn last_eval(run: &Path) -> serde_json::Value {
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
+    metrics
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .rfind(|m| m.get("charts/success_rate").is_some())
+        .expect("the run evaluates at its end")
 }

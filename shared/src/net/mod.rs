@@ -3,6 +3,7 @@
 //! definitions and weights.
 
 pub mod checkpoint;
+pub mod classifier;
 pub mod fcn;
 pub mod input;
 

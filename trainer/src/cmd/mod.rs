@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod bench_net;
+pub mod classify;
 pub mod compare;
 pub mod demos;
 pub mod figure;

@@ -34,6 +34,9 @@ pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
 pub const LOOP_STATE_FILE: &str = "training-state.json";
 /// The target network's weights, when the run has one.
 pub const TARGET_FILE: &str = "target.bpk";
+/// The online network's weights, when the run averages its policy
+/// (`TrainConfig::policy_average`: the weights file then holds the average).
+pub const ONLINE_FILE: &str = "online.bpk";
 
 /// What a training run saves in a checkpoint.
 pub struct CheckpointFiles {
@@ -41,6 +44,8 @@ pub struct CheckpointFiles {
     pub weights: Vec<u8>,
     pub optimizer: Vec<u8>,
     pub target: Option<Vec<u8>>,
+    /// The online network, when the weights are its average.
+    pub online: Option<Vec<u8>>,
     /// JSON.
     pub loop_state: String,
 }
@@ -68,7 +73,7 @@ impl RunDir {
     /// Writes `checkpoints/step-<n>/` whole (a temporary folder renamed into
     /// place), then points `latest` at it. Returns its name.
     pub fn save_checkpoint(&self, files: &CheckpointFiles, config: &TrainConfig) -> Result<String> {
-        let CheckpointFiles { meta, weights, optimizer, target, loop_state } = files;
+        let CheckpointFiles { meta, weights, optimizer, target, online, loop_state } = files;
         let name = checkpoint_name(meta.batch_steps);
         let dir = self.checkpoints_dir();
         let final_dir = dir.join(&name);
@@ -85,6 +90,9 @@ impl RunDir {
             write_atomic(&tmp.join(LOOP_STATE_FILE), loop_state.as_bytes())?;
             if let Some(target) = target {
                 write_atomic(&tmp.join(TARGET_FILE), target)?;
+            }
+            if let Some(online) = online {
+                write_atomic(&tmp.join(ONLINE_FILE), online)?;
             }
             config_file::write(&tmp.join(CONFIG_FILE), config)?;
             fs::rename(&tmp, &final_dir).with_context(|| format!("publishing {}", final_dir.display()))?;
@@ -196,6 +204,12 @@ impl CheckpointDir {
     /// The target network's weights, if the checkpoint has them.
     pub fn read_target(&self) -> Result<Option<Vec<u8>>> {
         self.read(TARGET_FILE)
+    }
+
+    /// The online network's weights, if the checkpoint's policy is their
+    /// average.
+    pub fn read_online(&self) -> Result<Option<Vec<u8>>> {
+        self.read(ONLINE_FILE)
     }
 
     /// A file of the folder; `None` when it is absent.

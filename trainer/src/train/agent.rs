@@ -5,9 +5,14 @@
 use anyhow::{Context, Result};
 use burn::prelude::*;
 use dqrm_shared::action::{Action, Primitive};
+use std::sync::Arc;
+
 use dqrm_shared::env::Env;
+use dqrm_shared::features::FeatureSet;
+use dqrm_shared::net::classifier::{Classifier, ClassifierConfig};
 use dqrm_shared::net::{Heatmaps, PickPlaceNet};
 use dqrm_shared::policy::{Policy, PolicySpec};
+use dqrm_shared::rm::RmState;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -18,6 +23,16 @@ pub struct Agent {
     pub spec: PolicySpec,
     pub net: PickPlaceNet,
     pub device: Device,
+    /// Where its abstract states come from: a classifier of the camera
+    /// image (`--labels learned`), or, when `None`, the simulator's
+    /// propositions (the paper).
+    pub labels: Option<Arc<LearnedLabels>>,
+}
+
+/// A trained abstract-state classifier as the agent's labelling function.
+pub struct LearnedLabels {
+    pub config: ClassifierConfig,
+    pub net: Classifier,
 }
 
 impl Agent {
@@ -27,11 +42,32 @@ impl Agent {
         let spec = checkpoint.policy(&meta)?;
         let weights = checkpoint.read_weights()?;
         let net = meta.load(&weights, &device).with_context(|| format!("loading {}", checkpoint.dir.display()))?;
-        Ok(Self { spec, net, device })
+        Ok(Self { spec, net, device, labels: None })
+    }
+
+    /// The abstract state of `env`'s current scene, as the agent tells it.
+    pub fn features(&self, env: &Env) -> FeatureSet {
+        match &self.labels {
+            None => env.features(),
+            Some(l) => l.net.label(&l.config, &env.frame().rgb, env.held_colour(), &self.device),
+        }
+    }
+
+    /// The RM state of `env`'s current scene, as the agent tells it.
+    pub fn rm_state(&self, env: &Env) -> RmState {
+        self.spec.rm.state_of(self.features(env))
+    }
+
+    /// Whether the agent's episode ends in RM state `u`: with learned labels
+    /// the robot stops where its classifier says the goal holds, and that
+    /// transition is terminal (the simulator's goal ends it either way).
+    pub fn stops_at(&self, u: RmState) -> bool {
+        self.labels.is_some() && self.spec.rm.is_goal(u)
     }
 
     pub fn heatmaps(&self, env: &Env) -> Heatmaps {
-        self.net.heatmaps(&self.spec.input, self.spec.observe(env), &self.device)
+        let input = self.spec.input(&env.frame().rgb, env.held_colour(), self.rm_state(env));
+        self.net.heatmaps(&self.spec.input, input, &self.device)
     }
 
     /// The greedy action and its Q.

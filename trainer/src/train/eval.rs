@@ -32,11 +32,11 @@ pub fn evaluate(agent: &Agent, config: EnvConfig, seeds: Range<u64>, checkpoint:
         env.reset(test_seed(i));
         let source = Source::Agent { variant: agent.spec.scheme.name().into(), checkpoint: checkpoint.into() };
         let mut episode = Episode::start(&env, source);
-        let mut u = agent.spec.rm_state(&env);
-        while !env.is_done() {
+        let mut u = agent.rm_state(&env);
+        while !env.is_done() && !agent.stops_at(u) {
             let (action, q) = agent.greedy(&env);
             let Ok(step) = env.step(action) else { break };
-            let next = agent.spec.rm.state_of(step.features);
+            let next = agent.rm_state(&env);
             let reward = agent.spec.reward(u, next);
             total_return += f64::from(reward);
             let rm_state = match u {

@@ -4,6 +4,7 @@
 
 pub mod adam;
 pub mod agent;
+pub mod average;
 pub mod buffer;
 pub mod eval;
 pub mod resume;

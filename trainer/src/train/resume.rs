@@ -129,7 +129,7 @@ impl LoopState {
         let mut recent = vec![];
         for logged in &self.log.episodes {
             env.reset(logged.seed);
-            let mut u = agent.spec.rm_state(&env);
+            let mut u = agent.rm_state(&env);
             let before = recent.len();
             for &action in &logged.actions {
                 let (transitions, next) = explore_transitions(agent, &mut env, u, action, counterfactual)?;
@@ -159,10 +159,11 @@ pub fn explore_transitions(
 ) -> Result<(Vec<Transition>, RmState)> {
     let obs = env.observation();
     let step = env.step(action).context("exploration proposes only in-image actions")?;
-    let features = step.features;
+    let features = agent.features(env);
     let next = agent.spec.rm.state_of(features);
     let reward = agent.spec.reward(u, next);
-    let transition = Transition::of_step(obs, u, action, reward, step, next);
+    let mut transition = Transition::of_step(obs, u, action, reward, step, next);
+    transition.terminal |= agent.stops_at(next);
     let mut out = vec![];
     if counterfactual {
         for e in counterfactuals(&agent.spec.rm, agent.spec.scheme, features).into_iter().filter(|e| e.state != u) {

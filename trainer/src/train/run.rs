@@ -1,5 +1,6 @@
 //! The training loop of the paper, top to bottom in [`train`].
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -15,12 +16,13 @@ use dqrm_shared::seeds::explore_seed;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::agent::Agent;
+use super::agent::{Agent, LearnedLabels};
+use super::average::blend;
 use super::buffer::{demo_share, sample_even, ReplayBuffer, Transition};
 use super::eval::{evaluate, EvalResult};
 use super::resume::{explore_transitions, ExploreLog, LoggedEpisode, LoopState};
 use super::step::{train_step, Batch, StepConfig};
-use crate::config::TrainConfig;
+use crate::config::{Labels, TrainConfig};
 use crate::progress::bar;
 use crate::rundir::{checkpoint_name, CheckpointFiles, RunDir, RunResult};
 
@@ -82,7 +84,9 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
     let mut net = fixed_bias(PickPlaceNet::new(&net_config, &train_device), config.initial_q);
     let mut optimizer = crate::train::adam::optimizer();
     let mut target = (config.target_update_every > 0).then(|| net.valid());
-    let mut agent = Agent { spec, net: net.valid(), device: device.clone() };
+    let mut average = (config.policy_average > 0.0).then(|| net.valid());
+    let labels = load_labels(config, &device)?;
+    let mut agent = Agent { spec, net: net.valid(), device: device.clone(), labels };
 
     // Replay buffers: the demonstrations' transitions, and exploration.
     let mut demo_buffer = ReplayBuffer::new(config.demo_buffer);
@@ -94,9 +98,10 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut progress = Progress::default();
     if resume {
-        let r = load_latest(run, &train_device, optimizer, &net_config)?;
+        let r = load_latest(run, &train_device, optimizer, &net_config, average.is_some())?;
         (net, optimizer, progress) = (fixed_bias(r.net, config.initial_q), r.optimizer, r.progress);
         agent.net = net.valid();
+        average = r.average.map(|a| a.valid());
         // A checkpoint without target weights (an older trainer) starts the
         // target network from the loaded one, as resumes did before.
         target = target.map(|_| r.target.map_or_else(|| net.valid(), |t| t.valid()));
@@ -133,9 +138,9 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
         let seed = explore_seed(progress.episodes);
         env.reset(seed);
         let mut logged = LoggedEpisode { seed, actions: vec![], pushed: 0 };
-        let mut u = agent.spec.rm_state(&env);
+        let mut u = agent.rm_state(&env);
         let (mut ep_return, mut ep_len) = (0.0f32, 0u32);
-        while !env.is_done() && progress.batch_steps < config.batch_steps {
+        while !env.is_done() && !agent.stops_at(u) && progress.batch_steps < config.batch_steps {
             let (action, _) = agent.explore(&env, config.epsilon, &mut rng);
             let (transitions, next) = explore_transitions(&agent, &mut env, u, action, config.counterfactual)?;
             let reward = transitions.last().expect("the transition itself").reward;
@@ -153,6 +158,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
                 (net, stats) = train_step(net, target.as_ref(), &mut optimizer, &batch, step_config);
                 progress.batch_steps += 1;
                 agent.net = net.valid();
+                average = average.map(|a| blend(a, &agent.net, config.policy_average));
                 if config.target_update_every > 0 && progress.batch_steps % config.target_update_every == 0 {
                     target = Some(net.valid());
                 }
@@ -182,17 +188,19 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
         // Evaluation on held-out seeds, and checkpoints.
         let finished = progress.batch_steps >= config.batch_steps;
         if progress.episodes % config.eval_every == 0 || finished {
-            last_eval = Some(eval_and_log(&agent, env_config, config, run, &progress, started)?);
+            last_eval =
+                Some(eval_and_log(&policy(&agent, average.as_ref()), env_config, config, run, &progress, started)?);
         }
         if progress.episodes % config.checkpoint_every == 0 || finished {
             let loop_state = LoopState::capture(&rng, &explore_buffer, &explore_log);
-            save(run, config, (&net, target.as_ref()), &optimizer, &agent, &progress, &loop_state)?;
+            let nets = Nets { online: &net, target: target.as_ref(), average: average.as_ref() };
+            save(run, config, nets, &optimizer, &agent, &progress, &loop_state)?;
         }
     }
     pb.finish_and_clear();
     let final_eval = match last_eval.or(final_eval_logged(run, &progress, config.eval_episodes)?) {
         Some(e) => e,
-        None => eval_and_log(&agent, env_config, config, run, &progress, started)?,
+        None => eval_and_log(&policy(&agent, average.as_ref()), env_config, config, run, &progress, started)?,
     };
     crate::plots::write_plots(run).context("writing plots")?;
     let wall_s = started.elapsed().as_secs_f64();
@@ -255,21 +263,41 @@ fn eval_and_log(
     Ok(result)
 }
 
+/// The networks a checkpoint keeps.
+struct Nets<'a> {
+    online: &'a PickPlaceNet,
+    target: Option<&'a PickPlaceNet>,
+    /// The policy's weight average, when the run keeps one.
+    average: Option<&'a PickPlaceNet>,
+}
+
+/// The policy that is evaluated and saved: the agent, or its network's
+/// weight average (`TrainConfig::policy_average`).
+fn policy(agent: &Agent, average: Option<&PickPlaceNet>) -> Agent {
+    let net = average.unwrap_or(&agent.net).clone();
+    Agent { spec: agent.spec.clone(), net, device: agent.device.clone(), labels: agent.labels.clone() }
+}
+
+/// Saves a checkpoint: the policy's weights (the average when there is
+/// one, with the online network beside it), the optimizer, the target
+/// network and the loop state.
 fn save(
     run: &RunDir,
     config: &TrainConfig,
-    (net, target): (&PickPlaceNet, Option<&PickPlaceNet>),
+    nets: Nets,
     optimizer: &burn::optim::ModuleOptimizer,
     agent: &Agent,
     p: &Progress,
     loop_state: &LoopState,
 ) -> Result<()> {
     let net_config = config.fcn(agent.spec.input.channels());
-    let (meta, weights) =
-        checkpoint::save(&net.valid(), &agent.spec, net_config, p.batch_steps, p.episodes, p.env_steps);
+    let online = nets.online.valid();
+    let policy = nets.average.unwrap_or(&online);
+    let (meta, weights) = checkpoint::save(policy, &agent.spec, net_config, p.batch_steps, p.episodes, p.env_steps);
     let optimizer = optimizer.to_record().into_bytes().context("encoding the optimizer state")?.to_vec();
-    let target = target.map(checkpoint::weights_bytes);
-    let files = CheckpointFiles { meta, weights, optimizer, target, loop_state: loop_state.to_json() };
+    let target = nets.target.map(checkpoint::weights_bytes);
+    let online = nets.average.map(|_| checkpoint::weights_bytes(&online));
+    let files = CheckpointFiles { meta, weights, optimizer, target, online, loop_state: loop_state.to_json() };
     run.save_checkpoint(&files, config)?;
     Ok(())
 }
@@ -280,22 +308,34 @@ struct Resumed {
     optimizer: burn::optim::ModuleOptimizer,
     progress: Progress,
     target: Option<PickPlaceNet>,
+    /// The policy's weight average, when the run keeps one (`net` is then
+    /// the online network).
+    average: Option<PickPlaceNet>,
     loop_state: Option<LoopState>,
 }
 
 /// The latest checkpoint of `run`: weights, optimizer, progress, target
-/// network and loop state.
+/// network, the policy's average (when `averaged`) and loop state.
 fn load_latest(
     run: &RunDir,
     device: &Device,
     optimizer: burn::optim::ModuleOptimizer,
     net_config: &dqrm_shared::net::FcnConfig,
+    averaged: bool,
 ) -> Result<Resumed> {
     let Some(checkpoint) = run.latest()? else { bail!("{} has no checkpoint to resume from", run.root.display()) };
     let dir = checkpoint.dir.display().to_string();
     let meta = checkpoint.read_meta()?;
     let weights = checkpoint.read_weights()?;
-    let net = meta.load(&weights, device).with_context(|| format!("loading {dir}"))?;
+    let policy = meta.load(&weights, device).with_context(|| format!("loading {dir}"))?;
+    let (net, average) = if averaged {
+        let bytes = checkpoint.read_online()?.with_context(|| {
+            format!("{dir} has no online network: it was saved by a run without --policy-average; resume it without")
+        })?;
+        (checkpoint::load_weights(net_config, &bytes, device).context("the online network")?, Some(policy))
+    } else {
+        (policy, None)
+    };
     let opt_bytes = checkpoint.read_optimizer()?;
     let record = burn::optim::OptimizerRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(opt_bytes))
         .map_err(|e| anyhow::anyhow!("corrupt optimizer state in {dir}: {e}"))?;
@@ -308,7 +348,35 @@ fn load_latest(
         None => None,
     };
     let progress = Progress { batch_steps: meta.batch_steps, episodes: meta.episodes, env_steps: meta.env_steps };
-    Ok(Resumed { net, optimizer: optimizer.load_record(record), progress, target, loop_state })
+    Ok(Resumed { net, optimizer: optimizer.load_record(record), progress, target, average, loop_state })
+}
+
+/// The labelling function of `--labels learned`: the classifier folder's,
+/// checked to be for the run's task and camera.
+fn load_labels(config: &TrainConfig, device: &Device) -> Result<Option<Arc<LearnedLabels>>> {
+    use dqrm_shared::net::classifier::{ClassifierMeta, CLASSIFIER_META_FILE, CLASSIFIER_WEIGHTS_FILE};
+    let Some(dir) = config.classifier.as_ref().filter(|_| config.labels == Labels::Learned) else { return Ok(None) };
+    let read =
+        |name: &str| std::fs::read(dir.join(name)).with_context(|| format!("reading {}", dir.join(name).display()));
+    let text = String::from_utf8(read(CLASSIFIER_META_FILE)?).context("the classifier's description is not UTF-8")?;
+    let meta = ClassifierMeta::from_json(&text).with_context(|| format!("{}", dir.display()))?;
+    let (task, res) = (meta.config.task, meta.config.resolution);
+    if task != config.task || res != config.resolution() {
+        bail!(
+            "{} classifies {task} at {res}; this run trains {} at {}",
+            dir.display(),
+            config.task,
+            config.resolution()
+        );
+    }
+    let net =
+        meta.load(&read(CLASSIFIER_WEIGHTS_FILE)?, device).with_context(|| format!("loading {}", dir.display()))?;
+    eprintln!(
+        "labels: the classifier in {} ({:.1}% on its held-out images)",
+        dir.display(),
+        100.0 * meta.test_accuracy
+    );
+    Ok(Some(Arc::new(LearnedLabels { config: meta.config, net })))
 }
 
 /// The demonstrations: from files (checked to be at the training
@@ -344,13 +412,18 @@ fn load_demos(config: &TrainConfig, env_config: EnvConfig) -> Result<Vec<Episode
 fn demo_transitions(agent: &Agent, env_config: EnvConfig, demo: &Episode) -> Vec<Transition> {
     let mut env = Env::new(env_config, demo.seed);
     let mut out = vec![];
-    let mut u = agent.spec.rm_state(&env);
+    let mut u = agent.rm_state(&env);
     for action in demo.actions() {
         let obs = env.observation();
         let Ok(step) = env.step(action) else { break };
-        let next = agent.spec.rm.state_of(step.features);
+        let next = agent.rm_state(&env);
         let reward = agent.spec.reward(u, next);
-        out.push(Transition::of_step(obs, u, action, reward, step, next));
+        let mut transition = Transition::of_step(obs, u, action, reward, step, next);
+        transition.terminal |= agent.stops_at(next);
+        out.push(transition);
+        if agent.stops_at(next) {
+            break;
+        }
         u = next;
     }
     out
