@@ -16,8 +16,12 @@ use crate::files::write_atomic;
 
 /// The `format` field of every run config.
 pub const CONFIG_FORMAT: &str = "dqrm-run-config";
-/// The current version; readers accept every version up to it.
-pub const CONFIG_VERSION: u32 = 4;
+/// The current version; readers accept every version up to it. Version 5
+/// added `policy_average`, `labels` and `classifier`, whose defaults are
+/// what every earlier run did: a file without them reads as before, and a
+/// trainer of version 4 refuses a version 5 file with the version message
+/// instead of an unknown field.
+pub const CONFIG_VERSION: u32 = 5;
 
 /// Fields whose command-line default is not what a trainer of an earlier
 /// version did when a file lacks them: (field, the version whose default
@@ -103,7 +107,7 @@ mod tests {
         config.seed = 7;
         config.skips = Some(false);
         let text = to_json(&config);
-        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 4"));
+        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 5"));
         assert_eq!(from_json(&text).expect("today's file"), config);
         // Version 1, before `skips` existed.
         let v1 = r#"{"task": "stack", "variant": "dqn_rs", "seed": 3, "lr": 0.001}"#;
@@ -122,14 +126,18 @@ mod tests {
         assert_eq!((read.stride, TrainConfig::defaults(TaskKind::Kitting).stride), (Some(1), None));
         let v4 = r#"{"format": "dqrm-run-config", "version": 4, "task": "kitting",
                      "resolution": {"width": 320, "height": 160}}"#;
-        assert_eq!(from_json(v4).expect("a version 4 file").fcn(6).stride, 4);
+        let read = from_json(v4).expect("a version 4 file");
+        assert_eq!(read.fcn(6).stride, 4);
+        // Version 5's fields read from a version 4 file as what it did.
+        let labels = (read.policy_average, read.labels, read.classifier);
+        assert_eq!(labels, (0.0, crate::config::Labels::Simulator, None));
     }
 
     #[test]
     fn foreign_newer_or_unknown_configs_are_clear_errors() {
         let err = |text: &str| format!("{:#}", from_json(text).expect_err("refused"));
         assert!(err(r#"{"format":"other","task":"stack"}"#).contains("is not \"dqrm-run-config\""));
-        assert!(err(r#"{"version":5,"task":"stack"}"#).contains("newer than this trainer"));
+        assert!(err(r#"{"version":6,"task":"stack"}"#).contains("newer than this trainer"));
         assert!(err(r#"{"task":"stack","warp_drive":true}"#).contains("warp_drive"));
         assert!(err(r#"{"seed":1}"#).contains("no task"));
     }
