@@ -84,7 +84,7 @@ pub fn from_value(mut value: Value) -> Result<TrainConfig> {
         }
     }
     merged.extend(std::mem::take(fields));
-    serde_json::from_value(Value::Object(merged)).context("not a valid run config")
+    serde_json::from_value(Value::Object(merged)).context("a field does not read")
 }
 
 pub fn read(path: &Path) -> Result<TrainConfig> {
