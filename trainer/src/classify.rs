@@ -6,9 +6,8 @@
 //! proposition, Adam.
 
 use anyhow::Result;
-use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::optim::GradientsParams;
 use burn::prelude::*;
-use dqrm_shared::action::{Action, Primitive};
 use dqrm_shared::env::{Env, EnvConfig};
 use dqrm_shared::features::FeatureSet;
 use dqrm_shared::net::classifier::{Classifier, ClassifierConfig};
@@ -20,6 +19,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::progress::bar;
+use crate::train::agent::random_action;
 
 /// One labelled image.
 pub struct Sample {
@@ -49,27 +49,23 @@ pub fn collect(config: EnvConfig, episodes: u64, epsilon: f32, seed: u64) -> Vec
         env.reset(seed);
         let mut oracle = (config.task.spec().oracle)(OracleOrder::Arbitrary, seed);
         let eps = if i % 2 == 0 { 0.0 } else { epsilon };
+        let sample = |env: &Env| Sample {
+            rgb: env.frame().rgb.clone(),
+            held: env.held_colour(),
+            features: env.features(),
+            episode: i,
+        };
         loop {
-            out.push(Sample {
-                rgb: env.frame().rgb.clone(),
-                held: env.held_colour(),
-                features: env.features(),
-                episode: i,
-            });
+            out.push(sample(&env));
             if env.is_done() {
                 break;
             }
             let random = rng.random::<f32>() < eps;
-            let action = if random { random_action(&env, &mut rng) } else { oracle.act(&env) };
+            let action = if random { random_action(&env, true, &mut rng) } else { oracle.act(&env) };
             // A random place can drop a block out of the camera's view,
             // where the oracle has nothing to aim at: the episode ends.
             if env.step(action).is_err() || (random && !blocks_in_view(&env)) {
-                out.push(Sample {
-                    rgb: env.frame().rgb.clone(),
-                    held: env.held_colour(),
-                    features: env.features(),
-                    episode: i,
-                });
+                out.push(sample(&env));
                 break;
             }
         }
@@ -82,14 +78,6 @@ pub fn collect(config: EnvConfig, episodes: u64, epsilon: f32, seed: u64) -> Vec
 fn blocks_in_view(env: &Env) -> bool {
     let res = env.config().resolution;
     env.world().blocks().iter().all(|b| res.pixel_from_world(b.centre[0], b.centre[1]).is_some())
-}
-
-/// A valid primitive (pick with an empty gripper, place while holding) at
-/// a uniformly drawn pixel.
-fn random_action(env: &Env, rng: &mut ChaCha8Rng) -> Action {
-    let res = env.config().resolution;
-    let primitive = if env.world().held().is_some() { Primitive::Place } else { Primitive::Pick };
-    Action { primitive, u: rng.random_range(0..res.width), v: rng.random_range(0..res.height) }
 }
 
 /// The network input and the 0/1 targets of `samples`.
@@ -139,15 +127,11 @@ pub fn fit(config: &ClassifierConfig, train: &[&Sample], fit: Fit, device: &Devi
         let loss = bce_with_logits(net.logits(x), y);
         pb.set_message(format!("loss {:.4}", loss.clone().into_scalar::<f32>()));
         let grads = GradientsParams::from_grads(loss.backward(), &net);
-        net = step(&mut optimizer, fit.lr, net, grads);
+        net = optimizer.step(fit.lr, net, grads);
         pb.inc(1);
     }
     pb.finish_and_clear();
     Ok(net.valid())
-}
-
-fn step(optimizer: &mut ModuleOptimizer, lr: f64, net: Classifier, grads: GradientsParams) -> Classifier {
-    optimizer.step(lr, net, grads)
 }
 
 /// The predicted abstract state of each sample, in batches.

@@ -85,17 +85,35 @@ pub fn weights_hash(bytes: &[u8]) -> String {
     format_hash(h.finish())
 }
 
-/// The weights of `net` as a burnpack record (a checkpoint's `model.bpk`).
-pub fn weights_bytes(net: &PickPlaceNet) -> Vec<u8> {
+/// The weights of a network as a burnpack record (a checkpoint's
+/// `model.bpk`, a classifier's `classifier.bpk`).
+pub fn weights_bytes<M: Module>(net: &M) -> Vec<u8> {
     net.clone().into_record().into_bytes().expect("a network's record should always encode").to_vec()
 }
 
 /// A network of `config` with the weights of [`weights_bytes`] (unchecked
 /// against a description: [`CheckpointMeta::load`] checks first).
 pub fn load_weights(config: &FcnConfig, weights: &[u8], device: &Device) -> Result<PickPlaceNet, CheckpointError> {
+    load_record(PickPlaceNet::new(config, device), weights)
+}
+
+/// `fresh` with the weights of [`weights_bytes`].
+pub(super) fn load_record<M: Module>(fresh: M, weights: &[u8]) -> Result<M, CheckpointError> {
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(weights.to_vec()))
         .map_err(|e| CheckpointError::Corrupt(e.to_string()))?;
-    PickPlaceNet::new(config, device).try_load_record(record).map_err(|e| CheckpointError::Incompatible(e.to_string()))
+    fresh.try_load_record(record).map_err(|e| CheckpointError::Incompatible(e.to_string()))
+}
+
+/// Checks weight bytes against the size and hash a description gives.
+pub(super) fn check_weights(weights: &[u8], len: u64, hash: &str) -> Result<(), CheckpointError> {
+    if weights.len() as u64 != len || weights_hash(weights) != hash {
+        return Err(CheckpointError::Corrupt(format!(
+            "{} bytes with hash {}, expected {len} bytes with hash {hash}",
+            weights.len(),
+            weights_hash(weights),
+        )));
+    }
+    Ok(())
 }
 
 /// The description and weight bytes of `net`, a network of `policy`
@@ -172,15 +190,7 @@ impl CheckpointMeta {
 
     /// The network with these weights, on `device`.
     pub fn load(&self, weights: &[u8], device: &Device) -> Result<PickPlaceNet, CheckpointError> {
-        if weights.len() as u64 != self.weights_len || weights_hash(weights) != self.weights_hash {
-            return Err(CheckpointError::Corrupt(format!(
-                "{} bytes with hash {}, expected {} bytes with hash {}",
-                weights.len(),
-                weights_hash(weights),
-                self.weights_len,
-                self.weights_hash
-            )));
-        }
+        check_weights(weights, self.weights_len, &self.weights_hash)?;
         load_weights(&self.net, weights, device)
     }
 }

@@ -10,21 +10,18 @@
 //! logit is above 0. (The pick/place network's own encoder, trained as
 //! this classifier, mean-pooled or flattened, never told a stacked block
 //! from two on the table in 300–1,500 updates; why, its 1×1 convolutions
-//! of stride 2 or its initialisation, is not measured.) Its input is the camera's RGB and the held-block channel
-//! (the suction gripper's own sensor: a held block is lifted out of the
-//! picture). The format (a JSON description beside burnpack weights) is
+//! of stride 2 or its initialisation, is not measured.) Its input is the
+//! camera's RGB and the held-block channel (the suction gripper's own
+//! sensor: a held block is lifted out of the picture). The format (a JSON description beside burnpack weights) is
 //! owned here, as the checkpoint's is in `net::checkpoint`.
 
-use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Initializer, Linear, LinearConfig, PaddingConfig2d};
 use burn::prelude::*;
-use burn::store::ModuleRecord;
 use burn::tensor::activation::relu;
-use burn::tensor::Bytes;
 use serde::{Deserialize, Serialize};
 
-use super::checkpoint::{weights_hash, CheckpointError};
+use super::checkpoint::{check_weights, load_record, weights_bytes, weights_hash, CheckpointError};
 use super::InputSpec;
 use crate::camera::Resolution;
 use crate::features::FeatureSet;
@@ -52,7 +49,8 @@ pub struct ClassifierConfig {
 }
 
 impl ClassifierConfig {
-    /// Stages down to a grid of 8 × 4 at most, at least 3.
+    /// At least 3 stages, and more while another halving keeps the grid at
+    /// least 8 × 4 (8×4 at 64×32, 10×5 at 160×80 and 320×160).
     pub fn new(task: TaskKind, resolution: Resolution, base: usize) -> Self {
         let mut stages = 3;
         while resolution.width >> (stages + 1) >= 8 && resolution.height >> (stages + 1) >= 4 {
@@ -184,24 +182,14 @@ impl ClassifierMeta {
 
     /// The classifier of these weights, checked against the description.
     pub fn load(&self, weights: &[u8], device: &Device) -> Result<Classifier, CheckpointError> {
-        if weights.len() as u64 != self.weights_len || weights_hash(weights) != self.weights_hash {
-            return Err(CheckpointError::Corrupt(format!(
-                "{} bytes with hash {}, the description says {} bytes with hash {}",
-                weights.len(),
-                weights_hash(weights),
-                self.weights_len,
-                self.weights_hash
-            )));
-        }
-        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(weights.to_vec()))
-            .map_err(|e| CheckpointError::Corrupt(e.to_string()))?;
-        self.config.init(device).try_load_record(record).map_err(|e| CheckpointError::Incompatible(e.to_string()))
+        check_weights(weights, self.weights_len, &self.weights_hash)?;
+        load_record(self.config.init(device), weights)
     }
 }
 
 /// The description and weight bytes of `classifier`.
 pub fn save(classifier: &Classifier, config: &ClassifierConfig, test_accuracy: f64) -> (ClassifierMeta, Vec<u8>) {
-    let weights = classifier.clone().into_record().into_bytes().expect("a record should always encode").to_vec();
+    let weights = weights_bytes(classifier);
     let meta = ClassifierMeta {
         format: CLASSIFIER_FORMAT.into(),
         version: CLASSIFIER_VERSION,

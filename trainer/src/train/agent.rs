@@ -2,12 +2,12 @@
 //! scheme, RM, masking) plus its two Q networks. It implements the same
 //! `Policy` as the oracles.
 
+use std::sync::Arc;
+
 use anyhow::{Context, Result};
 use burn::prelude::*;
 use dqrm_shared::action::{Action, Primitive};
-use std::sync::Arc;
-
-use dqrm_shared::env::Env;
+use dqrm_shared::env::{Env, Observation, Step};
 use dqrm_shared::features::FeatureSet;
 use dqrm_shared::net::classifier::{Classifier, ClassifierConfig};
 use dqrm_shared::net::{Heatmaps, PickPlaceNet};
@@ -16,6 +16,7 @@ use dqrm_shared::rm::RmState;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
+use super::buffer::Transition;
 use crate::rundir::CheckpointDir;
 
 /// A greedy agent over a (non-autodiff) network.
@@ -65,40 +66,67 @@ impl Agent {
         self.labels.is_some() && self.spec.rm.is_goal(u)
     }
 
+    /// The transition of `step`, taken with `action` from `obs` in RM state
+    /// `u` into RM state `next`: the scheme's reward, terminal at the
+    /// simulator's end or where the agent stops ([`Self::stops_at`]).
+    pub fn transition(&self, obs: Observation, u: RmState, action: Action, step: Step, next: RmState) -> Transition {
+        let reward = self.spec.reward(u, next);
+        let mut transition = Transition::of_step(obs, u, action, reward, step, next);
+        transition.terminal |= self.stops_at(next);
+        transition
+    }
+
     pub fn heatmaps(&self, env: &Env) -> Heatmaps {
-        let input = self.spec.input(&env.frame().rgb, env.held_colour(), self.rm_state(env));
+        self.heatmaps_in(env, self.rm_state(env))
+    }
+
+    /// The heatmaps of `env`'s scene in RM state `u`, already known (one
+    /// classifier pass less with learned labels).
+    pub fn heatmaps_in(&self, env: &Env, u: RmState) -> Heatmaps {
+        let input = self.spec.input(&env.frame().rgb, env.held_colour(), u);
         self.net.heatmaps(&self.spec.input, input, &self.device)
     }
 
     /// The greedy action and its Q.
     pub fn greedy(&self, env: &Env) -> (Action, f32) {
-        self.spec.greedy(&self.heatmaps(env), env)
+        self.greedy_in(env, self.rm_state(env))
     }
 
-    /// ε-greedy: a uniform random primitive at a uniform random pixel with
-    /// probability `epsilon`, else greedy. Returns the action and, if greedy,
-    /// its Q.
-    pub fn explore(&self, env: &Env, epsilon: f32, rng: &mut ChaCha8Rng) -> (Action, Option<f32>) {
+    /// [`Self::greedy`] in RM state `u`, already known.
+    pub fn greedy_in(&self, env: &Env, u: RmState) -> (Action, f32) {
+        self.spec.greedy(&self.heatmaps_in(env, u), env)
+    }
+
+    /// ε-greedy in RM state `u`: a uniform random primitive
+    /// ([`random_action`]) with probability `epsilon`, else greedy. Returns
+    /// the action and, if greedy, its Q.
+    pub fn explore(&self, env: &Env, u: RmState, epsilon: f32, rng: &mut ChaCha8Rng) -> (Action, Option<f32>) {
         if rng.random::<f32>() < epsilon {
-            let res = env.config().resolution;
-            let primitive = if self.spec.mask_invalid {
-                if env.world().held().is_some() {
-                    Primitive::Place
-                } else {
-                    Primitive::Pick
-                }
-            } else if rng.random::<bool>() {
-                Primitive::Pick
-            } else {
-                Primitive::Place
-            };
-            let action = Action { primitive, u: rng.random_range(0..res.width), v: rng.random_range(0..res.height) };
-            (action, None)
+            (random_action(env, self.spec.mask_invalid, rng), None)
         } else {
-            let (a, q) = self.greedy(env);
+            let (a, q) = self.greedy_in(env, u);
             (a, Some(q))
         }
     }
+}
+
+/// A uniformly drawn primitive at a uniformly drawn pixel; with
+/// `mask_invalid`, the valid primitive (pick with an empty gripper, place
+/// while holding).
+pub fn random_action(env: &Env, mask_invalid: bool, rng: &mut ChaCha8Rng) -> Action {
+    let res = env.config().resolution;
+    let primitive = if mask_invalid {
+        if env.world().held().is_some() {
+            Primitive::Place
+        } else {
+            Primitive::Pick
+        }
+    } else if rng.random::<bool>() {
+        Primitive::Pick
+    } else {
+        Primitive::Place
+    };
+    Action { primitive, u: rng.random_range(0..res.width), v: rng.random_range(0..res.height) }
 }
 
 impl Policy for Agent {

@@ -34,7 +34,7 @@ pub fn evaluate(agent: &Agent, config: EnvConfig, seeds: Range<u64>, checkpoint:
         let mut episode = Episode::start(&env, source);
         let mut u = agent.rm_state(&env);
         while !env.is_done() && !agent.stops_at(u) {
-            let (action, q) = agent.greedy(&env);
+            let (action, q) = agent.greedy_in(&env, u);
             let Ok(step) = env.step(action) else { break };
             let next = agent.rm_state(&env);
             let reward = agent.spec.reward(u, next);

@@ -161,9 +161,7 @@ pub fn explore_transitions(
     let step = env.step(action).context("exploration proposes only in-image actions")?;
     let features = agent.features(env);
     let next = agent.spec.rm.state_of(features);
-    let reward = agent.spec.reward(u, next);
-    let mut transition = Transition::of_step(obs, u, action, reward, step, next);
-    transition.terminal |= agent.stops_at(next);
+    let transition = agent.transition(obs, u, action, step, next);
     let mut out = vec![];
     if counterfactual {
         for e in counterfactuals(&agent.spec.rm, agent.spec.scheme, features).into_iter().filter(|e| e.state != u) {

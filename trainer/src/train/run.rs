@@ -141,7 +141,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
         let mut u = agent.rm_state(&env);
         let (mut ep_return, mut ep_len) = (0.0f32, 0u32);
         while !env.is_done() && !agent.stops_at(u) && progress.batch_steps < config.batch_steps {
-            let (action, _) = agent.explore(&env, config.epsilon, &mut rng);
+            let (action, _) = agent.explore(&env, u, config.epsilon, &mut rng);
             let (transitions, next) = explore_transitions(&agent, &mut env, u, action, config.counterfactual)?;
             let reward = transitions.last().expect("the transition itself").reward;
             logged.actions.push(action);
@@ -417,10 +417,7 @@ fn demo_transitions(agent: &Agent, env_config: EnvConfig, demo: &Episode) -> Vec
         let obs = env.observation();
         let Ok(step) = env.step(action) else { break };
         let next = agent.rm_state(&env);
-        let reward = agent.spec.reward(u, next);
-        let mut transition = Transition::of_step(obs, u, action, reward, step, next);
-        transition.terminal |= agent.stops_at(next);
-        out.push(transition);
+        out.push(agent.transition(obs, u, action, step, next));
         if agent.stops_at(next) {
             break;
         }
