@@ -160,6 +160,14 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 0.0)]
     #[serde(default)]
     pub policy_average: f32,
+    /// Double DQN (van Hasselt et al. 2016): the TD target's next pixel is
+    /// the online network's argmax, valued by the target network, instead
+    /// of the target network's own max over some 20,000 pixels, which its
+    /// noise biases upwards. Needs a target network
+    /// (`--target-update-every`). Off by default (the paper).
+    #[arg(long, default_value_t = false)]
+    #[serde(default)]
+    pub double_q: bool,
     /// Counterfactual experience: store each transition for every RM state
     /// (QRM/CRM); off by default, an ablation.
     #[arg(long, default_value_t = false)]
@@ -236,6 +244,10 @@ impl TrainConfig {
         check(
             (0.0..1.0).contains(&self.policy_average),
             "--policy-average must be in [0, 1): 0 is off, 0.95 averages over about 20 batch updates",
+        )?;
+        check(
+            !self.double_q || self.target_update_every > 0,
+            "--double-q needs a target network to value the online network's choice: add --target-update-every N (e.g. 20)",
         )?;
         check(self.lr > 0.0 && self.lr.is_finite(), "--lr must be positive")?;
         check(self.batch_size >= 2, "--batch-size must be at least 2")?;

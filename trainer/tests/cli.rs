@@ -73,6 +73,9 @@ fn bad_arguments_are_rejected_with_a_reason() {
     let out = trainer(&["render", "--task", "stack", "--res", "100x80", "--out", "x.png"]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("not 2:1"), "{}", stderr(&out));
+    let out = trainer(&["train", "--task", "stack", "--double-q", "--runs-dir", "unused"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("add --target-update-every"), "{}", stderr(&out));
     assert!(trainer(&["--help"]).status.success());
 }
 
@@ -181,7 +184,7 @@ fn a_resumed_run_ends_exactly_as_the_uninterrupted_one() {
         "train", "--task", "kitting", "--variant", "dqrm", "--demos", "2", "--base", "4", "--batch-size", "8",
         "--batch-steps", "12", "--eval-every", "3", "--eval-episodes", "1", "--checkpoint-every", "1",
         "--explore-buffer", "20", "--target-update-every", "5", "--counterfactual",
-        "--policy-average", "0.8", "--demo-margin", "0.05",
+        "--policy-average", "0.8", "--demo-margin", "0.05", "--double-q",
         "--runs-dir", runs.to_str().expect("utf-8"),
     ];
     let out = trainer(&args);

@@ -20,8 +20,9 @@ pub const CONFIG_FORMAT: &str = "dqrm-run-config";
 /// added `policy_average`, `labels` and `classifier`, whose defaults are
 /// what every earlier run did: a file without them reads as before, and a
 /// trainer of version 4 refuses a version 5 file with the version message
-/// instead of an unknown field.
-pub const CONFIG_VERSION: u32 = 5;
+/// instead of an unknown field. Version 6 added `double_q` (off: what
+/// every earlier run did).
+pub const CONFIG_VERSION: u32 = 6;
 
 /// Fields whose command-line default is not what a trainer of an earlier
 /// version did when a file lacks them: (field, the version whose default
@@ -107,7 +108,7 @@ mod tests {
         config.seed = 7;
         config.skips = Some(false);
         let text = to_json(&config);
-        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 5"));
+        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 6"));
         assert_eq!(from_json(&text).expect("today's file"), config);
         // Version 1, before `skips` existed.
         let v1 = r#"{"task": "stack", "variant": "dqn_rs", "seed": 3, "lr": 0.001}"#;
@@ -131,13 +132,17 @@ mod tests {
         // Version 5's fields read from a version 4 file as what it did.
         let labels = (read.policy_average, read.labels, read.classifier);
         assert_eq!(labels, (0.0, crate::config::Labels::Simulator, None));
+        // Version 6's from a version 5 file.
+        let v5 = r#"{"format": "dqrm-run-config", "version": 5, "task": "stack", "policy_average": 0.9}"#;
+        let read = from_json(v5).expect("a version 5 file");
+        assert_eq!((read.policy_average, read.double_q), (0.9, false));
     }
 
     #[test]
     fn foreign_newer_or_unknown_configs_are_clear_errors() {
         let err = |text: &str| format!("{:#}", from_json(text).expect_err("refused"));
         assert!(err(r#"{"format":"other","task":"stack"}"#).contains("is not \"dqrm-run-config\""));
-        assert!(err(r#"{"version":6,"task":"stack"}"#).contains("newer than this trainer"));
+        assert!(err(r#"{"version":7,"task":"stack"}"#).contains("newer than this trainer"));
         assert!(err(r#"{"task":"stack","warp_drive":true}"#).contains("warp_drive"));
         assert!(err(r#"{"seed":1}"#).contains("no task"));
     }

@@ -1,5 +1,7 @@
 //! One batch update of the paper's DQN: Huber loss on the chosen pixel's Q
 //! against `r + γ·max(pick, place heatmaps of s')`, 0 beyond a goal; Adam.
+//! With `double_q` the max is Double DQN's: the online network's argmax,
+//! valued by the target network.
 
 use burn::nn::loss::{HuberLossConfig, Reduction};
 use burn::optim::{GradientsParams, ModuleOptimizer};
@@ -59,6 +61,9 @@ pub struct StepConfig {
     pub mask_invalid: bool,
     /// `TrainConfig::demo_margin`: 0 adds no margin loss.
     pub demo_margin: f32,
+    /// `TrainConfig::double_q`: with a target network, the next state's
+    /// pixel is the online network's argmax, its value the target's.
+    pub double_q: bool,
 }
 
 /// The max over both heatmaps of each next state (with `mask_invalid`, over
@@ -76,6 +81,52 @@ pub fn max_next_q(target: &PickPlaceNet, batch: &Batch, mask_invalid: bool, devi
             (false, _) => pick[i].max(place[i]),
             (true, false) => pick[i],
             (true, true) => place[i],
+        })
+        .collect()
+}
+
+/// Both heatmaps of every next state, row-major `[n, H·W]` each, without
+/// gradients.
+fn next_maps(net: &PickPlaceNet, batch: &Batch, device: &Device) -> (Vec<f32>, Vec<f32>) {
+    let next = input_tensor(batch.next_states.clone(), batch.len(), batch.shape, device);
+    let (pick, place) = net.forward(next);
+    let values = |q: Tensor<3>| q.into_data().try_into_vec::<f32>().expect("f32 Q values");
+    (values(pick), values(place))
+}
+
+/// Double DQN's bootstrap value of each next state (van Hasselt et al.
+/// 2016): the pixel the `online` network rates highest, over the heatmaps
+/// [`max_next_q`] would take its max over, valued by `target`. The max of
+/// one network over some 20,000 pixels is biased upwards by its own noise;
+/// choosing with one network and valuing with another is not.
+pub fn double_next_q(
+    online: &PickPlaceNet,
+    target: &PickPlaceNet,
+    batch: &Batch,
+    mask_invalid: bool,
+    device: &Device,
+) -> Vec<f32> {
+    let ((online_pick, online_place), (target_pick, target_place)) =
+        (next_maps(online, batch, device), next_maps(target, batch, device));
+    let hw = online_pick.len() / batch.len().max(1);
+    (0..batch.len())
+        .map(|i| {
+            let row = |m: &[f32]| m[i * hw..(i + 1) * hw].to_vec();
+            let (pick, place) = ((row(&online_pick), row(&target_pick)), (row(&online_place), row(&target_place)));
+            let maps = match (mask_invalid, batch.next_holding[i]) {
+                (false, _) => vec![pick, place],
+                (true, false) => vec![pick],
+                (true, true) => vec![place],
+            };
+            let mut best = (f32::NEG_INFINITY, f32::NEG_INFINITY);
+            for (chooser, valuer) in &maps {
+                for (k, &q) in chooser.iter().enumerate() {
+                    if q > best.0 {
+                        best = (q, valuer[k]);
+                    }
+                }
+            }
+            best.1
         })
         .collect()
 }
@@ -102,9 +153,11 @@ fn update(
 ) -> (PickPlaceNet, StepStats) {
     let device = net.pick.devices()[0].clone();
     // Targets, no gradients.
-    let max_next = match target {
-        Some(t) => max_next_q(t, batch, config.mask_invalid, &device.clone().without_autodiff()),
-        None => max_next_q(&net.valid(), batch, config.mask_invalid, &device.clone().without_autodiff()),
+    let plain = device.clone().without_autodiff();
+    let max_next = match (target, config.double_q) {
+        (Some(t), true) => double_next_q(&net.valid(), t, batch, config.mask_invalid, &plain),
+        (Some(t), false) => max_next_q(t, batch, config.mask_invalid, &plain),
+        (None, _) => max_next_q(&net.valid(), batch, config.mask_invalid, &plain),
     };
     let targets = td_targets(&batch.rewards, &batch.dones, &max_next, config.gamma);
 
@@ -247,7 +300,14 @@ mod tests {
         let device = Device::flex().autodiff();
         let mut net = PickPlaceNet::new(&dqrm_shared::net::FcnConfig::new(4).with_base(4), &device);
         let mut optimizer = crate::train::adam::optimizer();
-        let config = StepConfig { gamma: 0.7, lr: 0.05, huber_delta: 1.0, mask_invalid: false, demo_margin: 0.0 };
+        let config = StepConfig {
+            gamma: 0.7,
+            lr: 0.05,
+            huber_delta: 1.0,
+            mask_invalid: false,
+            demo_margin: 0.0,
+            double_q: false,
+        };
         let pixels = batch.shape[1] * batch.shape[2];
         for round in 0..4 {
             let pushed = Batch {
@@ -309,5 +369,68 @@ mod tests {
             assert_eq!(masked[i], want, "sample {i}, holding {}", batch.next_holding[i]);
         }
         assert_ne!(masked, max_next, "the two heatmaps' maxima differ somewhere");
+    }
+
+    /// A copy of `batch`'s labels, shape and flags, without its states.
+    fn batch_like(batch: &Batch) -> Batch {
+        Batch {
+            states: vec![],
+            next_states: vec![],
+            primitives: batch.primitives.clone(),
+            pixels: batch.pixels.clone(),
+            rewards: batch.rewards.clone(),
+            dones: batch.dones.clone(),
+            next_holding: batch.next_holding.clone(),
+            demos: batch.demos,
+            shape: batch.shape,
+        }
+    }
+
+    #[test]
+    fn double_q_values_the_online_argmax_with_the_target_network() {
+        let device = Device::flex();
+        let shape = [4, 8, 16];
+        let n = 4;
+        let per: usize = shape.iter().product();
+        let states: Vec<f32> = (0..n * per).map(|i| ((i * 7919) % 113) as f32 / 113.0).collect();
+        let batch = Batch {
+            states: states.clone(),
+            next_states: states.clone(),
+            primitives: vec![Primitive::Pick; n],
+            pixels: vec![0; n],
+            rewards: vec![0.0; n],
+            dones: vec![false; n],
+            next_holding: vec![false, true, false, true],
+            demos: 0,
+            shape,
+        };
+        let online = trained_net(&batch);
+        // Another network: the same pushes from other states.
+        let other_states: Vec<f32> = (0..n * per).map(|i| ((i * 104_729) % 97) as f32 / 97.0).collect();
+        let target = trained_net(&Batch { states: other_states, next_states: vec![], ..batch_like(&batch) });
+        for mask in [false, true] {
+            let double = double_next_q(&online, &target, &batch, mask, &device);
+            let target_max = max_next_q(&target, &batch, mask, &device);
+            for i in 0..n {
+                let x = input_tensor(states[i * per..(i + 1) * per].to_vec(), 1, shape, &device);
+                let maps = |net: &PickPlaceNet| {
+                    let (p, q) = net.forward(x.clone());
+                    let (p, q) = (
+                        p.into_data().try_into_vec::<f32>().expect("f32"),
+                        q.into_data().try_into_vec::<f32>().expect("f32"),
+                    );
+                    match (mask, batch.next_holding[i]) {
+                        (false, _) => [p, q].concat(),
+                        (true, false) => p,
+                        (true, true) => q,
+                    }
+                };
+                let (chooser, valuer) = (maps(&online), maps(&target));
+                let argmax = (0..chooser.len()).fold(0, |b, k| if chooser[k] > chooser[b] { k } else { b });
+                assert_eq!(double[i], valuer[argmax], "sample {i}, mask {mask}");
+                assert!(double[i] <= target_max[i], "never above the target network's own max");
+            }
+            assert_ne!(double, target_max, "the two networks disagree on some argmax (mask {mask})");
+        }
     }
 }
