@@ -109,20 +109,24 @@ pub fn double_next_q(
     let ((online_pick, online_place), (target_pick, target_place)) =
         (next_maps(online, batch, device), next_maps(target, batch, device));
     let hw = online_pick.len() / batch.len().max(1);
+    fn row(m: &[f32], i: usize, hw: usize) -> &[f32] {
+        &m[i * hw..(i + 1) * hw]
+    }
     (0..batch.len())
         .map(|i| {
-            let row = |m: &[f32]| m[i * hw..(i + 1) * hw].to_vec();
-            let (pick, place) = ((row(&online_pick), row(&target_pick)), (row(&online_place), row(&target_place)));
-            let maps = match (mask_invalid, batch.next_holding[i]) {
+            let pick = (row(&online_pick, i, hw), row(&target_pick, i, hw));
+            let place = (row(&online_place, i, hw), row(&target_place, i, hw));
+            let valid = match (mask_invalid, batch.next_holding[i]) {
                 (false, _) => vec![pick, place],
                 (true, false) => vec![pick],
                 (true, true) => vec![place],
             };
+            // The online network's max (the first of equal ones), valued by the target.
             let mut best = (f32::NEG_INFINITY, f32::NEG_INFINITY);
-            for (chooser, valuer) in &maps {
-                for (k, &q) in chooser.iter().enumerate() {
+            for (chooser, valuer) in valid {
+                for (&q, &v) in chooser.iter().zip(valuer) {
                     if q > best.0 {
-                        best = (q, valuer[k]);
+                        best = (q, v);
                     }
                 }
             }
@@ -335,17 +339,9 @@ mod tests {
         let n = 5;
         let per: usize = shape.iter().product();
         let next_states: Vec<f32> = (0..n * per).map(|i| ((i * 7919) % 113) as f32 / 113.0).collect();
-        let batch = Batch {
-            states: next_states.clone(),
-            next_states: next_states.clone(),
-            primitives: vec![Primitive::Pick; n],
-            pixels: vec![0; n],
-            rewards: vec![0.5, -0.1, 0.0, 0.2, -0.3],
-            dones: vec![true, false, false, true, false],
-            next_holding: vec![false, true, false, true, true],
-            demos: 0,
-            shape,
-        };
+        let mut batch = next_state_batch(next_states.clone(), shape, vec![false, true, false, true, true]);
+        batch.rewards = vec![0.5, -0.1, 0.0, 0.2, -0.3];
+        batch.dones = vec![true, false, false, true, false];
         let net = trained_net(&batch);
         let max_next = max_next_q(&net, &batch, false, &device);
         // A wrong max (of one heatmap, a min, a mean) or γ must show.
@@ -371,18 +367,20 @@ mod tests {
         assert_ne!(masked, max_next, "the two heatmaps' maxima differ somewhere");
     }
 
-    /// A copy of `batch`'s labels, shape and flags, without its states.
-    fn batch_like(batch: &Batch) -> Batch {
+    /// A batch of picks whose states are also the next states, rewards 0,
+    /// nothing done: what the targets' tests look at.
+    fn next_state_batch(states: Vec<f32>, shape: [usize; 3], next_holding: Vec<bool>) -> Batch {
+        let n = next_holding.len();
         Batch {
-            states: vec![],
-            next_states: vec![],
-            primitives: batch.primitives.clone(),
-            pixels: batch.pixels.clone(),
-            rewards: batch.rewards.clone(),
-            dones: batch.dones.clone(),
-            next_holding: batch.next_holding.clone(),
-            demos: batch.demos,
-            shape: batch.shape,
+            next_states: states.clone(),
+            states,
+            primitives: vec![Primitive::Pick; n],
+            pixels: vec![0; n],
+            rewards: vec![0.0; n],
+            dones: vec![false; n],
+            next_holding,
+            demos: 0,
+            shape,
         }
     }
 
@@ -392,22 +390,13 @@ mod tests {
         let shape = [4, 8, 16];
         let n = 4;
         let per: usize = shape.iter().product();
+        let holding = vec![false, true, false, true];
         let states: Vec<f32> = (0..n * per).map(|i| ((i * 7919) % 113) as f32 / 113.0).collect();
-        let batch = Batch {
-            states: states.clone(),
-            next_states: states.clone(),
-            primitives: vec![Primitive::Pick; n],
-            pixels: vec![0; n],
-            rewards: vec![0.0; n],
-            dones: vec![false; n],
-            next_holding: vec![false, true, false, true],
-            demos: 0,
-            shape,
-        };
+        let batch = next_state_batch(states.clone(), shape, holding.clone());
         let online = trained_net(&batch);
         // Another network: the same pushes from other states.
         let other_states: Vec<f32> = (0..n * per).map(|i| ((i * 104_729) % 97) as f32 / 97.0).collect();
-        let target = trained_net(&Batch { states: other_states, next_states: vec![], ..batch_like(&batch) });
+        let target = trained_net(&next_state_batch(other_states, shape, holding));
         for mask in [false, true] {
             let double = double_next_q(&online, &target, &batch, mask, &device);
             let target_max = max_next_q(&target, &batch, mask, &device);
