@@ -61,7 +61,7 @@ pub fn collect(config: EnvConfig, episodes: u64, epsilon: f32, seed: u64) -> Vec
                 break;
             }
             let random = rng.random::<f32>() < eps;
-            let action = if random { random_action(&env, true, &mut rng) } else { oracle.act(&env) };
+            let action = if random { random_action(&env, true, 0.0, &mut rng) } else { oracle.act(&env) };
             // A random place can drop a block out of the camera's view,
             // where the oracle has nothing to aim at: the episode ends.
             if env.step(action).is_err() || (random && !blocks_in_view(&env)) {

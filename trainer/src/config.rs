@@ -10,6 +10,8 @@ use dqrm_shared::rm::{RewardScheme, PAPER_GAMMA};
 use dqrm_shared::task::{OracleOrder, TaskKind};
 use serde::{Deserialize, Serialize};
 
+use crate::train::agent::Exploration;
+
 /// Where a training run's abstract states come from ([`TrainConfig::labels`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -81,6 +83,18 @@ pub struct TrainConfig {
     /// uniformly drawn primitive at a uniformly drawn pixel.
     #[arg(long, default_value_t = 0.3)]
     pub epsilon: f32,
+    /// The share of ε's random actions whose pixel is drawn among the
+    /// pixels where the heightmap shows something above the table (the
+    /// blocks, the kitting container and its plates: what a real robot's
+    /// depth camera shows too), the rest uniformly over the image. 0
+    /// (default; the paper) draws every random pixel uniformly. A block
+    /// covers about 1.3% of the pixels, so once a greedy pick misses,
+    /// uniform exploration almost never picks one, and the exploration
+    /// buffer fills with picks of nothing (docs/RESULTS.md, "Kitting at
+    /// 160×80").
+    #[arg(long, default_value_t = 0.0)]
+    #[serde(default)]
+    pub explore_occupied: f32,
     /// Discount γ of targets and potentials (the paper: 0.7).
     #[arg(long, default_value_t = PAPER_GAMMA)]
     pub gamma: f32,
@@ -221,6 +235,11 @@ impl TrainConfig {
             .config
     }
 
+    /// How ε-greedy explores.
+    pub fn exploration(&self) -> Exploration {
+        Exploration { epsilon: self.epsilon, occupied: self.explore_occupied }
+    }
+
     pub fn resolution(&self) -> Resolution {
         self.resolution.unwrap_or(self.preset.resolution())
     }
@@ -239,6 +258,7 @@ impl TrainConfig {
     pub fn validate(&self) -> Result<(), String> {
         let check = |ok: bool, msg: &str| if ok { Ok(()) } else { Err(msg.to_string()) };
         check((0.0..=1.0).contains(&self.epsilon), "--epsilon must be in [0, 1]")?;
+        check((0.0..=1.0).contains(&self.explore_occupied), "--explore-occupied must be in [0, 1]")?;
         check(self.gamma > 0.0 && self.gamma <= 1.0, "--gamma must be in (0, 1]")?;
         check(self.demo_margin >= 0.0 && self.demo_margin.is_finite(), "--demo-margin must be 0 or more")?;
         check(

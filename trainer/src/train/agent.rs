@@ -12,6 +12,7 @@ use dqrm_shared::features::FeatureSet;
 use dqrm_shared::net::classifier::{Classifier, ClassifierConfig};
 use dqrm_shared::net::{Heatmaps, PickPlaceNet};
 use dqrm_shared::policy::{Policy, PolicySpec};
+use dqrm_shared::render::Frame;
 use dqrm_shared::rm::RmState;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -97,12 +98,12 @@ impl Agent {
         self.spec.greedy(&self.heatmaps_in(env, u), env)
     }
 
-    /// ε-greedy in RM state `u`: a uniform random primitive
-    /// ([`random_action`]) with probability `epsilon`, else greedy. Returns
-    /// the action and, if greedy, its Q.
-    pub fn explore(&self, env: &Env, u: RmState, epsilon: f32, rng: &mut ChaCha8Rng) -> (Action, Option<f32>) {
-        if rng.random::<f32>() < epsilon {
-            (random_action(env, self.spec.mask_invalid, rng), None)
+    /// ε-greedy in RM state `u`: a random primitive ([`random_action`])
+    /// with probability `explore.epsilon`, else greedy. Returns the action
+    /// and, if greedy, its Q.
+    pub fn explore(&self, env: &Env, u: RmState, explore: Exploration, rng: &mut ChaCha8Rng) -> (Action, Option<f32>) {
+        if rng.random::<f32>() < explore.epsilon {
+            (random_action(env, self.spec.mask_invalid, explore.occupied, rng), None)
         } else {
             let (a, q) = self.greedy_in(env, u);
             (a, Some(q))
@@ -110,10 +111,31 @@ impl Agent {
     }
 }
 
-/// A uniformly drawn primitive at a uniformly drawn pixel; with
-/// `mask_invalid`, the valid primitive (pick with an empty gripper, place
-/// while holding).
-pub fn random_action(env: &Env, mask_invalid: bool, rng: &mut ChaCha8Rng) -> Action {
+/// How ε-greedy explores ([`TrainConfig::epsilon`] and
+/// [`TrainConfig::explore_occupied`]).
+///
+/// [`TrainConfig::epsilon`]: crate::config::TrainConfig::epsilon
+/// [`TrainConfig::explore_occupied`]: crate::config::TrainConfig::explore_occupied
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Exploration {
+    /// The probability of a random action.
+    pub epsilon: f32,
+    /// The share of random actions whose pixel is drawn among the occupied
+    /// ones ([`occupied_pixel`]).
+    pub occupied: f32,
+}
+
+/// A pixel is occupied where the heightmap is above this, metres: the
+/// blocks (4 cm), the kitting container (its floor is 4 mm thick) and its
+/// plates; the table is at 0.
+pub const OCCUPIED_HEIGHT: f32 = 0.002;
+
+/// A uniformly drawn primitive at a random pixel; with `mask_invalid`, the
+/// valid primitive (pick with an empty gripper, place while holding). The
+/// pixel is drawn among the occupied ones ([`occupied_pixel`]) with
+/// probability `occupied`, else uniformly over the image; at 0 the draws
+/// are the same as before `occupied` existed.
+pub fn random_action(env: &Env, mask_invalid: bool, occupied: f32, rng: &mut ChaCha8Rng) -> Action {
     let res = env.config().resolution;
     let primitive = if mask_invalid {
         if env.world().held().is_some() {
@@ -126,11 +148,93 @@ pub fn random_action(env: &Env, mask_invalid: bool, rng: &mut ChaCha8Rng) -> Act
     } else {
         Primitive::Place
     };
-    Action { primitive, u: rng.random_range(0..res.width), v: rng.random_range(0..res.height) }
+    let on_something = occupied > 0.0 && rng.random::<f32>() < occupied;
+    let pixel = if on_something { occupied_pixel(env.frame(), rng) } else { None };
+    let (u, v) = pixel.unwrap_or_else(|| (rng.random_range(0..res.width), rng.random_range(0..res.height)));
+    Action { primitive, u, v }
+}
+
+/// A pixel drawn uniformly among those whose height is above
+/// [`OCCUPIED_HEIGHT`] (the depth camera sees something there), or `None`
+/// if there is none.
+pub fn occupied_pixel(frame: &Frame, rng: &mut ChaCha8Rng) -> Option<(u32, u32)> {
+    let is_occupied = |h: &f32| *h > OCCUPIED_HEIGHT;
+    let count = frame.depth.iter().filter(|h| is_occupied(h)).count();
+    if count == 0 {
+        return None;
+    }
+    let k = rng.random_range(0..count);
+    let (i, _) = frame.depth.iter().enumerate().filter(|(_, h)| is_occupied(h)).nth(k)?;
+    let width = frame.resolution.width as usize;
+    Some(((i % width) as u32, (i / width) as u32))
 }
 
 impl Policy for Agent {
     fn act(&mut self, env: &Env) -> Action {
         self.greedy(env).0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use dqrm_shared::camera::Resolution;
+    use dqrm_shared::env::EnvConfig;
+    use dqrm_shared::scene::BLOCK_HALF;
+    use dqrm_shared::task::TaskKind;
+    use rand::SeedableRng;
+
+    use super::*;
+
+    fn env(task: TaskKind) -> Env {
+        Env::new(EnvConfig::paper(task).with_resolution(Resolution::HALF), 3)
+    }
+
+    #[test]
+    fn occupied_exploration_picks_on_what_the_depth_camera_sees() {
+        // Stacking: only the blocks stand on the table, so every pick drawn
+        // on an occupied pixel lands on a block's top.
+        let stack = env(TaskKind::Stack);
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        for _ in 0..200 {
+            let a = random_action(&stack, true, 1.0, &mut rng);
+            assert_eq!(a.primitive, Primitive::Pick);
+            assert!(stack.frame().height_at(a.u, a.v) > 1.5 * BLOCK_HALF, "{a:?} is not on a block");
+        }
+        // Kitting: the container and its plates count as well; a block
+        // (4 cm) is still far likelier than under uniform draws.
+        let kitting = env(TaskKind::Kitting);
+        let on_block = |occupied: f32, rng: &mut ChaCha8Rng| {
+            let hits = (0..2000)
+                .map(|_| random_action(&kitting, true, occupied, rng))
+                .filter(|a| kitting.frame().height_at(a.u, a.v) > 1.5 * BLOCK_HALF)
+                .count();
+            hits as f64 / 2000.0
+        };
+        let (uniform, occupied) = (on_block(0.0, &mut rng), on_block(1.0, &mut rng));
+        assert!(uniform < 0.06 && occupied > 0.15, "block hits: uniform {uniform}, occupied {occupied}");
+    }
+
+    #[test]
+    fn no_occupied_share_draws_what_uniform_exploration_drew() {
+        // At 0 the random stream is the one runs made before the field
+        // existed: the primitive's coin (unmasked) then u, then v.
+        let env = env(TaskKind::Kitting);
+        let (mut a, mut b) = (ChaCha8Rng::seed_from_u64(9), ChaCha8Rng::seed_from_u64(9));
+        for _ in 0..50 {
+            let got = random_action(&env, false, 0.0, &mut a);
+            let primitive = if b.random::<bool>() { Primitive::Pick } else { Primitive::Place };
+            let (u, v) = (b.random_range(0..160), b.random_range(0..80));
+            assert_eq!(got, Action { primitive, u, v });
+        }
+    }
+
+    #[test]
+    fn an_empty_heightmap_has_no_occupied_pixel() {
+        let res = Resolution { width: 4, height: 2 };
+        let mut frame = Frame { resolution: res, rgb: vec![0; 24], depth: vec![0.0; 8] };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        assert_eq!(occupied_pixel(&frame, &mut rng), None);
+        frame.depth[6] = 0.04;
+        assert_eq!(occupied_pixel(&frame, &mut rng), Some((2, 1)));
     }
 }

@@ -142,7 +142,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
         let mut u = agent.rm_state(&env);
         let (mut ep_return, mut ep_len) = (0.0f32, 0u32);
         while !env.is_done() && !agent.stops_at(u) && progress.batch_steps < config.batch_steps {
-            let (action, _) = agent.explore(&env, u, config.epsilon, &mut rng);
+            let (action, _) = agent.explore(&env, u, config.exploration(), &mut rng);
             let (transitions, next) = explore_transitions(&agent, &mut env, u, action, config.counterfactual)?;
             let reward = transitions.last().expect("the transition itself").reward;
             logged.actions.push(action);
