@@ -110,6 +110,13 @@ pub fn success_curve(records: &[MetricRecord]) -> Vec<(u64, f64)> {
     records.iter().filter_map(|r| Some((r.at.batch_step, r.eval()?.success_rate))).collect()
 }
 
+/// `(episode, success rate)` of every evaluation, in order: runs evaluate
+/// every so many episodes, so runs of one configuration line up here
+/// exactly, where their batch steps differ by their episodes' lengths.
+pub fn success_by_episode(records: &[MetricRecord]) -> Vec<(u64, f64)> {
+    records.iter().filter_map(|r| Some((r.at.episode, r.eval()?.success_rate))).collect()
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 enum Kind {

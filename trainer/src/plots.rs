@@ -5,17 +5,17 @@
 use anyhow::Result;
 use plotters::prelude::*;
 
-use dqrm_shared::metrics::success_curve;
+use dqrm_shared::metrics::{success_by_episode, success_curve};
 
 use crate::rundir::RunDir;
+use crate::summary::{Axis, Band, Summary};
 
 /// A run's plots, from its metrics: success against episodes and against
 /// batch steps, and the TD loss.
 pub fn write_plots(run: &RunDir) -> Result<()> {
     let records = run.read_metrics()?;
-    let success_ep: Vec<(f64, f64)> =
-        records.iter().filter_map(|r| Some((r.at.episode as f64, r.eval()?.success_rate))).collect();
-    let success_bs: Vec<(f64, f64)> = success_curve(&records).into_iter().map(|(x, y)| (x as f64, y)).collect();
+    let float = |curve: Vec<(u64, f64)>| -> Vec<(f64, f64)> { curve.into_iter().map(|(x, y)| (x as f64, y)).collect() };
+    let (success_ep, success_bs) = (float(success_by_episode(&records)), float(success_curve(&records)));
     let loss: Vec<(f64, f64)> =
         records.iter().filter_map(|r| Some((r.at.batch_step as f64, f64::from(r.train()?.td_loss)))).collect();
     let plot = |name: &str, svg: Result<String>| run.write_file(name, svg?.as_bytes());
@@ -62,15 +62,16 @@ fn line_svg(
     Ok(svg)
 }
 
-/// Mean greedy success over seeds against batch steps, one line per group
-/// with its 95% band, as SVG.
-pub fn band_svg(summary: &crate::summary::Summary) -> Result<String> {
+/// Mean greedy success over seeds against `axis`, one line per group with
+/// its 95% band, as SVG.
+pub fn band_svg(summary: &Summary, axis: Axis) -> Result<String> {
     let err = |e: &dyn std::fmt::Display| anyhow::anyhow!("plotting: {e}");
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (760, 440)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(&e))?;
-        let x_max = summary.groups.iter().flat_map(|g| g.curve.iter().map(|p| p.batch_step as f64)).fold(1.0, f64::max);
+        let curves: Vec<Vec<Band>> = summary.groups.iter().map(|g| g.curve_along(axis)).collect();
+        let x_max = curves.iter().flatten().map(|p| p.x as f64).fold(1.0, f64::max);
         let mut chart = ChartBuilder::on(&root)
             .caption("greedy success on held-out test seeds (mean, 95% band)", ("sans-serif", 20))
             .margin(12)
@@ -78,16 +79,16 @@ pub fn band_svg(summary: &crate::summary::Summary) -> Result<String> {
             .y_label_area_size(56)
             .build_cartesian_2d(0.0..x_max, 0.0..1.0)
             .map_err(|e| err(&e))?;
-        chart.configure_mesh().x_desc("batch steps").y_desc("success rate").draw().map_err(|e| err(&e))?;
-        for (i, g) in summary.groups.iter().enumerate() {
+        chart.configure_mesh().x_desc(axis.label()).y_desc("success rate").draw().map_err(|e| err(&e))?;
+        for (i, (g, curve)) in summary.groups.iter().zip(&curves).enumerate() {
             let colour = Palette99::pick(i).to_rgba();
-            let x = |p: &crate::summary::Point| p.batch_step as f64;
+            let x = |p: &Band| p.x as f64;
             let band: Vec<(f64, f64)> =
-                g.curve.iter().map(|p| (x(p), p.hi)).chain(g.curve.iter().rev().map(|p| (x(p), p.lo))).collect();
+                curve.iter().map(|p| (x(p), p.hi)).chain(curve.iter().rev().map(|p| (x(p), p.lo))).collect();
             chart.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.15).filled()))).map_err(|e| err(&e))?;
             let label = format!("{} ({} seeds)", g.label, g.seeds.len());
             chart
-                .draw_series(LineSeries::new(g.curve.iter().map(|p| (x(p), p.mean)), colour.stroke_width(2)))
+                .draw_series(LineSeries::new(curve.iter().map(|p| (x(p), p.mean)), colour.stroke_width(2)))
                 .map_err(|e| err(&e))?
                 .label(label)
                 .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], colour.stroke_width(2)));

@@ -1,7 +1,7 @@
 //! Learning curves over seeds: per group of runs (a variant, and a sweep's
-//! other axes), the mean greedy success against batch steps with a 95%
-//! confidence band (Student's t over seeds), and the first batch step each
-//! seed reached a level. `summary.json` holds it compactly and holds only
+//! other axes), the mean greedy success against batch steps and against
+//! episodes with a 95% confidence band (Student's t over seeds), and the
+//! first batch step each seed reached a level. `summary.json` holds it compactly and holds only
 //! what training determines (no wall clock), so the same sweep run anywhere
 //! gives the same file.
 
@@ -11,7 +11,9 @@ use serde::{Deserialize, Serialize};
 
 /// The `format` field of every summary.
 pub const SUMMARY_FORMAT: &str = "dqrm-summary";
-pub const SUMMARY_VERSION: u32 = 1;
+/// Version 2 added each group's `curve_by_episode`; a version 1 file reads
+/// with it empty.
+pub const SUMMARY_VERSION: u32 = 2;
 
 /// One run's success curve.
 #[derive(Clone, Debug, PartialEq)]
@@ -22,6 +24,8 @@ pub struct RunCurve {
     pub seed: u64,
     /// `(batch step, success rate)` of each evaluation.
     pub points: Vec<(u64, f64)>,
+    /// `(episode, success rate)` of the same evaluations.
+    pub by_episode: Vec<(u64, f64)>,
 }
 
 /// The mean over seeds at one batch step.
@@ -34,6 +38,40 @@ pub struct Point {
     pub hi: f64,
 }
 
+/// The mean over seeds at one episode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodePoint {
+    pub episode: u64,
+    pub mean: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// What a curve is drawn against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Axis {
+    BatchSteps,
+    Episodes,
+}
+
+impl Axis {
+    pub fn label(self) -> &'static str {
+        match self {
+            Axis::BatchSteps => "batch steps",
+            Axis::Episodes => "episodes",
+        }
+    }
+}
+
+/// A curve's point against either axis: `x` is a batch step or an episode.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Band {
+    pub x: u64,
+    pub mean: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
 /// One group's curve.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Group {
@@ -41,6 +79,11 @@ pub struct Group {
     pub runs: Vec<String>,
     pub seeds: Vec<u64>,
     pub curve: Vec<Point>,
+    /// The same against episodes, where the runs' evaluations line up
+    /// (they evaluate every so many episodes). Empty in summaries written
+    /// before it existed.
+    #[serde(default)]
+    pub curve_by_episode: Vec<EpisodePoint>,
     /// Per run (in `runs`' order): the first evaluated batch step at or
     /// above `level`, `None` if never.
     pub first_at_level: Vec<Option<u64>>,
@@ -73,24 +116,46 @@ pub fn summarise(runs: &[RunCurve], level: f64) -> Summary {
     Summary { format: SUMMARY_FORMAT.into(), version: SUMMARY_VERSION, level, groups }
 }
 
+impl Group {
+    /// The curve against `axis`.
+    pub fn curve_along(&self, axis: Axis) -> Vec<Band> {
+        match axis {
+            Axis::BatchSteps => {
+                self.curve.iter().map(|p| Band { x: p.batch_step, mean: p.mean, lo: p.lo, hi: p.hi }).collect()
+            }
+            Axis::Episodes => {
+                self.curve_by_episode.iter().map(|p| Band { x: p.episode, mean: p.mean, lo: p.lo, hi: p.hi }).collect()
+            }
+        }
+    }
+}
+
+/// The mean and band over `runs`' curves at every `x` any of them has.
+fn bands(curves: &[&[(u64, f64)]]) -> Vec<Band> {
+    let mut xs: Vec<u64> = curves.iter().flat_map(|c| c.iter().map(|p| p.0)).collect();
+    xs.sort_unstable();
+    xs.dedup();
+    let band = |x| {
+        let values: Vec<f64> = curves.iter().map(|c| value_at(c, x)).collect();
+        let (mean, half) = mean_and_half_width(&values);
+        Band { x, mean, lo: (mean - half).max(0.0), hi: (mean + half).min(1.0) }
+    };
+    xs.into_iter().map(band).collect()
+}
+
 fn group(label: &str, runs: &[&RunCurve], level: f64) -> Group {
-    let mut steps: Vec<u64> = runs.iter().flat_map(|r| r.points.iter().map(|p| p.0)).collect();
-    steps.sort_unstable();
-    steps.dedup();
-    let curve = steps
-        .into_iter()
-        .map(|x| {
-            let values: Vec<f64> = runs.iter().map(|r| value_at(&r.points, x)).collect();
-            let (mean, half) = mean_and_half_width(&values);
-            Point { batch_step: x, mean, lo: (mean - half).max(0.0), hi: (mean + half).min(1.0) }
-        })
-        .collect();
+    let along = |f: fn(&RunCurve) -> &[(u64, f64)]| bands(&runs.iter().map(|r| f(r)).collect::<Vec<_>>());
+    let curve = along(|r| &r.points).into_iter().map(|b| Point { batch_step: b.x, mean: b.mean, lo: b.lo, hi: b.hi });
+    let by_episode = along(|r| &r.by_episode).into_iter();
+    let curve_by_episode =
+        by_episode.map(|b| EpisodePoint { episode: b.x, mean: b.mean, lo: b.lo, hi: b.hi }).collect();
     let finals: Vec<f64> = runs.iter().map(|r| r.points.last().map_or(0.0, |p| p.1)).collect();
     Group {
         label: label.to_string(),
         runs: runs.iter().map(|r| r.name.clone()).collect(),
         seeds: runs.iter().map(|r| r.seed).collect(),
-        curve,
+        curve: curve.collect(),
+        curve_by_episode,
         first_at_level: runs.iter().map(|r| r.points.iter().find(|p| p.1 >= level).map(|p| p.0)).collect(),
         lowest_after_level: runs.iter().map(|r| lowest_after(&r.points, level)).collect(),
         final_mean: finals.iter().sum::<f64>() / finals.len().max(1) as f64,
@@ -158,24 +223,33 @@ mod tests {
 
     #[test]
     fn runs_group_by_label_with_first_steps_per_seed() {
+        // Each evaluation's episode is its batch step + 1 here, but b's
+        // first came one batch step later (a shorter episode before it).
         let run = |name: &str, group: &str, seed, points: Vec<(u64, f64)>| RunCurve {
             name: name.into(),
             group: group.into(),
             seed,
+            by_episode: points.iter().map(|&(x, y)| (if x == 11 { 11 } else { x + 1 }, y)).collect(),
             points,
         };
         let runs = [
             run("a", "stack DQRM", 0, vec![(10, 0.5), (20, 1.0)]),
-            run("b", "stack DQRM", 1, vec![(10, 0.95), (20, 0.9)]),
+            run("b", "stack DQRM", 1, vec![(11, 0.95), (20, 0.9)]),
             run("c", "stack DQN", 0, vec![(10, 0.0), (20, 0.1)]),
         ];
         let s = summarise(&runs, 0.9);
         let labels: Vec<&str> = s.groups.iter().map(|g| g.label.as_str()).collect();
         assert_eq!(labels, ["stack DQN", "stack DQRM"]);
         let dqrm = &s.groups[1];
-        assert_eq!(dqrm.first_at_level, [Some(20), Some(10)]);
-        assert_eq!(dqrm.curve.iter().map(|p| p.mean).collect::<Vec<_>>(), [0.725, 0.95]);
-        assert!(dqrm.curve[0].lo < 0.725 && dqrm.curve[0].hi <= 1.0);
+        assert_eq!(dqrm.first_at_level, [Some(20), Some(11)]);
+        // Against batch steps b reads 0 at 10 (not yet evaluated)...
+        assert_eq!(dqrm.curve.iter().map(|p| p.mean).collect::<Vec<_>>(), [0.25, 0.725, 0.95]);
+        assert!(dqrm.curve[1].lo < 0.725 && dqrm.curve[1].hi <= 1.0);
+        // ...against episodes both runs' evaluations line up.
+        let by_episode: Vec<(u64, f64)> = dqrm.curve_by_episode.iter().map(|p| (p.episode, p.mean)).collect();
+        assert_eq!(by_episode, [(11, 0.725), (21, 0.95)]);
+        let along: Vec<u64> = dqrm.curve_along(Axis::Episodes).iter().map(|b| b.x).collect();
+        assert_eq!(along, [11, 21]);
         assert_eq!(s.groups[0].first_at_level, [None]);
         assert_eq!(dqrm.lowest_after_level, [None, Some(0.9)]);
     }
@@ -188,6 +262,7 @@ mod tests {
         assert_eq!(lowest_after(&points[..2], 0.9), None);
         // summary.json files written before the field read as empty.
         let old = r#"{"label":"x","runs":[],"seeds":[],"curve":[],"first_at_level":[],"final_mean":0.0}"#;
-        assert_eq!(serde_json::from_str::<Group>(old).expect("an older group").lowest_after_level, []);
+        let old: Group = serde_json::from_str(old).expect("an older group");
+        assert_eq!((old.lowest_after_level, old.curve_by_episode), (vec![], vec![]));
     }
 }

@@ -268,7 +268,12 @@ fn a_sweep_plans_runs_once_and_compares_over_seeds() {
         serde_json::from_str(&std::fs::read_to_string(sweep.join("summary.json")).expect("summary")).expect("JSON");
     assert_eq!(summary["groups"][0]["seeds"], serde_json::json!([0, 1]));
     assert_eq!(summary["groups"][0]["curve"].as_array().map(Vec::len), Some(2), "evaluations at 2 and 4 batch steps");
-    assert!(std::fs::read_to_string(sweep.join("success_vs_batch_steps.svg")).expect("figure").contains("<svg"));
+    // Against episodes: the runs evaluate every 2 episodes, so the first
+    // point is at episode 2 for both seeds.
+    assert_eq!(summary["groups"][0]["curve_by_episode"][0]["episode"], 2);
+    for figure in ["success_vs_batch_steps.svg", "success_vs_episodes.svg"] {
+        assert!(std::fs::read_to_string(sweep.join(figure)).expect("figure").contains("<svg"), "{figure}");
+    }
 }
 
 /// The paper's heatmap figure: one row per state of the oracle's kitting

@@ -1,17 +1,17 @@
 //! `trainer compare`: the paper's learning-curve figure from run folders, a
 //! folder of runs or a sweep folder — per variant (and per value of a
 //! sweep's other axes) the mean greedy success over seeds against batch
-//! steps with a 95% confidence band, a table of when each seed first
+//! steps and against episodes with a 95% confidence band, a table of when each seed first
 //! reached a success level, and `summary.json` (`crate::summary`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use dqrm_shared::metrics::success_curve;
+use dqrm_shared::metrics::{success_by_episode, success_curve};
 
 use crate::files::write_atomic;
 use crate::rundir::{self, RunDir};
-use crate::summary::{summarise, RunCurve, Summary};
+use crate::summary::{summarise, Axis, RunCurve, Summary};
 use crate::sweep::spec::axis_text;
 use crate::sweep::SweepDir;
 
@@ -20,8 +20,10 @@ pub struct Args {
     /// Run folders, folders holding run folders, or sweep folders.
     #[arg(required = true, num_args = 1..)]
     runs: Vec<PathBuf>,
-    /// Output SVG (default: compare.svg, or success_vs_batch_steps.svg in a
-    /// single sweep folder); summary.json is written beside it.
+    /// Output SVG against batch steps (default: compare.svg, or
+    /// success_vs_batch_steps.svg in a single sweep folder); the one
+    /// against episodes (the same name with `-episodes`, or
+    /// success_vs_episodes.svg) and summary.json are written beside it.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Success level of the table's "first reached" column.
@@ -43,11 +45,25 @@ pub fn run(args: Args) -> Result<()> {
         (None, Some(s)) => s.root.join("success_vs_batch_steps.svg"),
         (None, None) => PathBuf::from("compare.svg"),
     };
-    write_atomic(&out, crate::plots::band_svg(&summary)?.as_bytes())?;
+    let by_episode = episodes_path(&out);
+    write_atomic(&out, crate::plots::band_svg(&summary, Axis::BatchSteps)?.as_bytes())?;
+    write_atomic(&by_episode, crate::plots::band_svg(&summary, Axis::Episodes)?.as_bytes())?;
     let summary_path = out.with_file_name("summary.json");
     write_atomic(&summary_path, (serde_json::to_string_pretty(&summary)? + "\n").as_bytes())?;
-    eprintln!("wrote {} and {}", out.display(), summary_path.display());
+    eprintln!("wrote {}, {} and {}", out.display(), by_episode.display(), summary_path.display());
     Ok(())
+}
+
+/// The figure against episodes beside `out`, the one against batch steps:
+/// `success_vs_batch_steps.svg` → `success_vs_episodes.svg`, `x.svg` →
+/// `x-episodes.svg`.
+fn episodes_path(out: &Path) -> PathBuf {
+    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = match stem.strip_suffix("batch_steps") {
+        Some(head) => format!("{head}episodes.svg"),
+        None => format!("{stem}-episodes.svg"),
+    };
+    out.with_file_name(name)
 }
 
 /// The markdown table of a summary.
@@ -122,5 +138,12 @@ fn curve(run: &RunDir, extra: &str) -> Result<RunCurve> {
     let config = run.read_config()?;
     let name = run.root.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let group = format!("{} {} {extra}", config.task, config.variant.label()).trim_end().to_string();
-    Ok(RunCurve { name, group, seed: config.seed, points: success_curve(&run.read_metrics()?) })
+    let metrics = run.read_metrics()?;
+    Ok(RunCurve {
+        name,
+        group,
+        seed: config.seed,
+        points: success_curve(&metrics),
+        by_episode: success_by_episode(&metrics),
+    })
 }
