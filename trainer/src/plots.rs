@@ -81,6 +81,9 @@ pub fn band_svg(summary: &Summary, axis: Axis) -> Result<String> {
             .map_err(|e| err(&e))?;
         chart.configure_mesh().x_desc(axis.label()).y_desc("success rate").draw().map_err(|e| err(&e))?;
         for (i, (g, curve)) in summary.groups.iter().zip(&curves).enumerate() {
+            if curve.is_empty() {
+                continue; // a group of a version 1 summary, against episodes
+            }
             let colour = Palette99::pick(i).to_rgba();
             let x = |p: &Band| p.x as f64;
             let band: Vec<(f64, f64)> =

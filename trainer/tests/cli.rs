@@ -274,6 +274,20 @@ fn a_sweep_plans_runs_once_and_compares_over_seeds() {
     for figure in ["success_vs_batch_steps.svg", "success_vs_episodes.svg"] {
         assert!(std::fs::read_to_string(sweep.join(figure)).expect("figure").contains("<svg"), "{figure}");
     }
+
+    // The committed summary alone redraws the figures and itself.
+    let committed = sweep.join("summary.json");
+    let redrawn = dir.join("redrawn/figure.svg");
+    let out = trainer(&["compare", &s(&committed), "--out", &s(&redrawn)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = |p: &Path| std::fs::read_to_string(p).expect("summary");
+    assert_eq!(text(&dir.join("redrawn/summary.json")), text(&committed));
+    assert!(text(&dir.join("redrawn/figure-episodes.svg")).contains("<svg"));
+    // Its groups with the runs they came from, or written over itself: refused.
+    let out = trainer(&["compare", &s(&committed), &s(&sweep), "--out", &s(&redrawn)]);
+    assert!(!out.status.success() && stderr(&out).contains("comes from two of the inputs"), "{}", stderr(&out));
+    let out = trainer(&["compare", &s(&committed), "--out", &s(&sweep.join("x.svg"))]);
+    assert!(!out.status.success() && stderr(&out).contains("is an input"), "{}", stderr(&out));
 }
 
 /// The paper's heatmap figure: one row per state of the oracle's kitting

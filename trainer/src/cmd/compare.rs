@@ -11,13 +11,15 @@ use dqrm_shared::metrics::{success_by_episode, success_curve};
 
 use crate::files::write_atomic;
 use crate::rundir::{self, RunDir};
-use crate::summary::{summarise, Axis, RunCurve, Summary};
+use crate::summary::{summarise, Axis, RunCurve, Summary, SUMMARY_FORMAT, SUMMARY_VERSION};
 use crate::sweep::spec::axis_text;
 use crate::sweep::SweepDir;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Run folders, folders holding run folders, or sweep folders.
+    /// Run folders, folders holding run folders, sweep folders, or
+    /// `summary.json` files (a committed summary's groups are drawn as they
+    /// are, so a figure redraws from the repository alone).
     #[arg(required = true, num_args = 1..)]
     runs: Vec<PathBuf>,
     /// Output SVG against batch steps (default: compare.svg, or
@@ -36,8 +38,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let curves = load(&args.runs)?;
-    let summary = summarise(&curves, args.level);
+    let summary = gather(&args.runs, args.level)?;
     print!("{}", table(&summary, args.hold));
     let sweep = (args.runs.len() == 1).then(|| SweepDir::open(&args.runs[0]).ok()).flatten();
     let out = match (&args.out, &sweep) {
@@ -49,9 +50,52 @@ pub fn run(args: Args) -> Result<()> {
     write_atomic(&out, crate::plots::band_svg(&summary, Axis::BatchSteps)?.as_bytes())?;
     write_atomic(&by_episode, crate::plots::band_svg(&summary, Axis::Episodes)?.as_bytes())?;
     let summary_path = out.with_file_name("summary.json");
+    let same = |p: &PathBuf| p.canonicalize().ok() == summary_path.canonicalize().ok();
+    if summary_path.exists() && args.runs.iter().any(same) {
+        bail!("{} is an input: pass an --out in another folder", summary_path.display());
+    }
     write_atomic(&summary_path, (serde_json::to_string_pretty(&summary)? + "\n").as_bytes())?;
     eprintln!("wrote {}, {} and {}", out.display(), by_episode.display(), summary_path.display());
     Ok(())
+}
+
+/// The summary of the runs under `paths` and the groups of the
+/// `summary.json` files among them, each group once.
+fn gather(paths: &[PathBuf], level: f64) -> Result<Summary> {
+    let (files, runs): (Vec<PathBuf>, Vec<PathBuf>) = paths.iter().cloned().partition(|p| p.is_file());
+    let mut summary = summarise(&if runs.is_empty() { vec![] } else { load(&runs)? }, level);
+    for file in &files {
+        let committed = read_summary(file)?;
+        if committed.level != level {
+            let at = committed.level;
+            bail!("{} was summarised at --level {at}: pass --level {at} to draw it", file.display());
+        }
+        summary.groups.extend(committed.groups);
+    }
+    let mut labels: Vec<&str> = summary.groups.iter().map(|g| g.label.as_str()).collect();
+    labels.sort_unstable();
+    if let Some(twice) = labels.windows(2).find(|w| w[0] == w[1]) {
+        bail!("the group {:?} comes from two of the inputs: compare each once", twice[0]);
+    }
+    Ok(summary)
+}
+
+/// A `summary.json` of any version up to today's.
+fn read_summary(path: &Path) -> Result<Summary> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let summary: Summary = serde_json::from_str(&text)
+        .with_context(|| format!("{} is neither a run folder nor a summary.json", path.display()))?;
+    if summary.format != SUMMARY_FORMAT {
+        bail!("{}: format {:?} is not {SUMMARY_FORMAT:?}", path.display(), summary.format);
+    }
+    if summary.version > SUMMARY_VERSION {
+        bail!(
+            "{}: summary version {} is newer than this trainer reads ({SUMMARY_VERSION}); update DQRM Lab",
+            path.display(),
+            summary.version
+        );
+    }
+    Ok(summary)
 }
 
 /// The figure against episodes beside `out`, the one against batch steps:
@@ -84,8 +128,10 @@ fn table(summary: &Summary, hold: f64) -> String {
             .zip(&g.lowest_after_level)
             .filter(|(f, l)| f.is_some() && l.is_none_or(|v| v >= hold))
             .count();
+        // A version 1 summary has no lowest evaluations to count.
+        let held = if g.lowest_after_level.is_empty() { "-".to_string() } else { format!("{held} of {reached}") };
         out.push_str(&format!(
-            "| {} | {} | {:.0}% | {} | {} | {held} of {reached} |\n",
+            "| {} | {} | {:.0}% | {} | {} | {held} |\n",
             g.label,
             g.seeds.len(),
             100.0 * g.final_mean,
