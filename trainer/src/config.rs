@@ -47,6 +47,13 @@ pub struct TrainConfig {
     #[arg(long, num_args = 1..)]
     #[serde(default)]
     pub demos_from: Vec<PathBuf>,
+    /// How many of the demonstrations (the first ones) fill the
+    /// demonstration buffer (default: all). The RM is built from all of
+    /// them either way, so 0 trains without demonstrations on the RM they
+    /// make: the paper's demonstrations figure varies this (0, 10, 100).
+    #[arg(long)]
+    #[serde(default)]
+    pub buffer_demos: Option<usize>,
     /// Block order of the oracle's demonstrations (the paper: fixed).
     #[arg(long, default_value = "fixed", value_parser = parse_order)]
     pub demo_order: OracleOrder,
@@ -275,7 +282,10 @@ impl TrainConfig {
         check(self.demo_buffer >= 1 && self.explore_buffer >= 1, "buffer capacities must be at least 1")?;
         check(self.eval_every >= 1 && self.eval_episodes >= 1, "--eval-every and --eval-episodes must be at least 1")?;
         check(self.checkpoint_every >= 1, "--checkpoint-every must be at least 1")?;
-        check(self.demos >= 1 || !self.demos_from.is_empty(), "an RM needs demonstrations: --demos 1 or more")?;
+        check(
+            self.demos >= 1 || !self.demos_from.is_empty(),
+            "an RM needs demonstrations: --demos 1 or more (--buffer-demos 0 keeps them out of the buffer)",
+        )?;
         match (self.labels, &self.classifier) {
             (Labels::Learned, None) => {
                 return Err("--labels learned needs --classifier DIR (made by `trainer classify`)".into())

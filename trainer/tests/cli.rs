@@ -173,6 +173,27 @@ fn train_writes_a_complete_run_that_eval_loads_and_resume_continues() {
     assert!(stderr(&out).contains("weights are corrupt"), "{}", stderr(&out));
 }
 
+/// `--buffer-demos 0`: the RM is built from the demonstrations, none of
+/// which enter the buffer, and training runs on exploration alone.
+#[test]
+fn a_run_can_keep_its_demonstrations_out_of_the_buffer() {
+    let dir = tmp_dir("buffer-demos");
+    let runs = dir.join("runs");
+    #[rustfmt::skip]
+    let args = [
+        "train", "--task", "stack", "--demos", "3", "--buffer-demos", "0", "--base", "4", "--batch-size", "8",
+        "--batch-steps", "4", "--eval-every", "2", "--eval-episodes", "1", "--runs-dir", runs.to_str().expect("utf-8"),
+    ];
+    let out = trainer(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("demonstration buffer: 0 of the 3 demonstrations"), "{}", stderr(&out));
+    let run = std::fs::read_dir(&runs).expect("runs").next().expect("one run").expect("entry").path();
+    let rm = std::fs::read_to_string(run.join("rm.json")).expect("rm.json");
+    assert!(rm.contains("\"states\""), "the RM is built all the same: {rm}");
+    let result = std::fs::read_to_string(run.join("result.json")).expect("result.json");
+    assert!(result.contains("\"batch_steps\": 4"), "{result}");
+}
+
 /// A run stopped after any checkpoint and resumed ends bit for bit as the
 /// uninterrupted run: the exploration RNG, the replay buffer (refilled by
 /// replaying the logged episodes; small here, so it wraps), the target

@@ -21,7 +21,8 @@ pub const CONFIG_FORMAT: &str = "dqrm-run-config";
 /// what every earlier run did: a file without them reads as before, and a
 /// trainer of version 4 refuses a version 5 file with the version message
 /// instead of an unknown field. Version 6 added `double_q` (off: what
-/// every earlier run did); version 7 `explore_occupied` (0: the same).
+/// every earlier run did); version 7 `explore_occupied` (0: the same) and
+/// `buffer_demos` (none: every demonstration in the buffer, the same).
 pub const CONFIG_VERSION: u32 = 7;
 
 /// Fields whose command-line default is not what a trainer of an earlier
@@ -139,7 +140,7 @@ mod tests {
         // Version 7's from a version 6 file.
         let v6 = r#"{"format": "dqrm-run-config", "version": 6, "task": "kitting", "double_q": true}"#;
         let read = from_json(v6).expect("a version 6 file");
-        assert_eq!((read.double_q, read.explore_occupied), (true, 0.0));
+        assert_eq!((read.double_q, read.explore_occupied, read.buffer_demos), (true, 0.0, None));
     }
 
     #[test]

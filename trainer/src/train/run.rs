@@ -90,7 +90,9 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
 
     // Replay buffers: the demonstrations' transitions, and exploration.
     let mut demo_buffer = ReplayBuffer::new(config.demo_buffer);
-    for t in demos.iter().flat_map(|d| demo_transitions(&agent, env_config, d)) {
+    let in_buffer = &demos[..config.buffer_demos.unwrap_or(demos.len()).min(demos.len())];
+    eprintln!("demonstration buffer: {} of the {} demonstrations", in_buffer.len(), demos.len());
+    for t in in_buffer.iter().flat_map(|d| demo_transitions(&agent, env_config, d)) {
         demo_buffer.push(t);
     }
     let mut explore_buffer = ReplayBuffer::new(config.explore_buffer);
