@@ -299,10 +299,11 @@ fn a_sweep_plans_runs_once_and_compares_over_seeds() {
     // The committed summary alone redraws the figures and itself.
     let committed = sweep.join("summary.json");
     let redrawn = dir.join("redrawn/figure.svg");
-    let out = trainer(&["compare", &s(&committed), "--out", &s(&redrawn)]);
+    let again = dir.join("summaries/again.json");
+    let out = trainer(&["compare", &s(&committed), "--out", &s(&redrawn), "--summary", &s(&again)]);
     assert!(out.status.success(), "{}", stderr(&out));
     let text = |p: &Path| std::fs::read_to_string(p).expect("summary");
-    assert_eq!(text(&dir.join("redrawn/summary.json")), text(&committed));
+    assert_eq!(text(&again), text(&committed));
     assert!(text(&dir.join("redrawn/figure-episodes.svg")).contains("<svg"));
     // Its groups with the runs they came from, or written over itself: refused.
     let out = trainer(&["compare", &s(&committed), &s(&sweep), "--out", &s(&redrawn)]);

@@ -28,6 +28,9 @@ pub struct Args {
     /// success_vs_episodes.svg) and summary.json are written beside it.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Where summary.json goes (default: beside the SVG).
+    #[arg(long)]
+    summary: Option<PathBuf>,
     /// Success level of the table's "first reached" column.
     #[arg(long, default_value_t = 0.9)]
     level: f64,
@@ -46,14 +49,14 @@ pub fn run(args: Args) -> Result<()> {
         (None, Some(s)) => s.root.join("success_vs_batch_steps.svg"),
         (None, None) => PathBuf::from("compare.svg"),
     };
+    let summary_path = args.summary.clone().unwrap_or_else(|| out.with_file_name("summary.json"));
+    let same = |p: &PathBuf| p.canonicalize().ok() == summary_path.canonicalize().ok();
+    if summary_path.exists() && args.runs.iter().any(same) {
+        bail!("{} is an input: pass --summary (or --out) elsewhere", summary_path.display());
+    }
     let by_episode = episodes_path(&out);
     write_atomic(&out, crate::plots::band_svg(&summary, Axis::BatchSteps)?.as_bytes())?;
     write_atomic(&by_episode, crate::plots::band_svg(&summary, Axis::Episodes)?.as_bytes())?;
-    let summary_path = out.with_file_name("summary.json");
-    let same = |p: &PathBuf| p.canonicalize().ok() == summary_path.canonicalize().ok();
-    if summary_path.exists() && args.runs.iter().any(same) {
-        bail!("{} is an input: pass an --out in another folder", summary_path.display());
-    }
     write_atomic(&summary_path, (serde_json::to_string_pretty(&summary)? + "\n").as_bytes())?;
     eprintln!("wrote {}, {} and {}", out.display(), by_episode.display(), summary_path.display());
     Ok(())
