@@ -1,9 +1,9 @@
 //! Learning curves over seeds: per group of runs (a variant, and a sweep's
 //! other axes), the mean greedy success against batch steps and against
 //! episodes with a 95% confidence band (Student's t over seeds), and the
-//! first batch step each seed reached a level. `summary.json` holds it compactly and holds only
-//! what training determines (no wall clock), so the same sweep run anywhere
-//! gives the same file.
+//! first batch step each seed reached a level. `summary.json` holds it
+//! compactly and holds only what training determines (no wall clock), so
+//! the same sweep run anywhere gives the same file.
 
 use std::collections::BTreeMap;
 

@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::deterministic_metrics;
+use common::{deterministic_metrics, the_run};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -187,7 +187,7 @@ fn a_run_can_keep_its_demonstrations_out_of_the_buffer() {
     let out = trainer(&args);
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(stderr(&out).contains("demonstration buffer: 0 of the 3 demonstrations"), "{}", stderr(&out));
-    let run = std::fs::read_dir(&runs).expect("runs").next().expect("one run").expect("entry").path();
+    let run = the_run(&runs);
     let rm = std::fs::read_to_string(run.join("rm.json")).expect("rm.json");
     assert!(rm.contains("\"states\""), "the RM is built all the same: {rm}");
     let result = std::fs::read_to_string(run.join("result.json")).expect("result.json");
@@ -213,7 +213,7 @@ fn a_resumed_run_ends_exactly_as_the_uninterrupted_one() {
     ];
     let out = trainer(&args);
     assert!(out.status.success(), "{}", stderr(&out));
-    let whole = std::fs::read_dir(&runs).expect("runs").next().expect("one run").expect("entry").path();
+    let whole = the_run(&runs);
     let file = |run: &Path, name: &str| std::fs::read(run.join("checkpoints/step-12").join(name)).expect(name);
     // The saved policy is the weight average, the online network beside it.
     assert!(file(&whole, "model.bpk") != file(&whole, "online.bpk"), "the average differs from the online network");

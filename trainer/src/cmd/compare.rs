@@ -1,8 +1,9 @@
 //! `trainer compare`: the paper's learning-curve figure from run folders, a
 //! folder of runs or a sweep folder — per variant (and per value of a
 //! sweep's other axes) the mean greedy success over seeds against batch
-//! steps and against episodes with a 95% confidence band, a table of when each seed first
-//! reached a success level, and `summary.json` (`crate::summary`).
+//! steps and against episodes with a 95% confidence band, a table of when
+//! each seed first reached a success level, and `summary.json`
+//! (`crate::summary`).
 
 use std::path::{Path, PathBuf};
 

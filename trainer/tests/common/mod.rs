@@ -3,7 +3,7 @@
 // Each test binary uses some of these helpers, none all of them.
 #![allow(dead_code)]
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 pub mod http;
 
@@ -20,4 +20,9 @@ pub fn deterministic_metrics(run: &Path) -> Vec<serde_json::Value> {
             v
         })
         .collect()
+}
+
+/// The one run folder a single `trainer train --runs-dir runs` made.
+pub fn the_run(runs: &Path) -> PathBuf {
+    std::fs::read_dir(runs).expect("runs").next().expect("one run").expect("entry").path()
 }
