@@ -242,8 +242,9 @@ fn a_resumed_run_ends_exactly_as_the_uninterrupted_one() {
     }
 }
 
-/// A sweep of two tiny cells, planned, run two at a time, run again (it
-/// redoes nothing), a finished cell asked again, its status and comparison.
+/// A sweep of two tiny cells, planned, run in parts (seed 0 with another
+/// sweep's, then the rest), run again (it redoes nothing), a finished cell
+/// asked again, its status and comparison.
 #[test]
 fn a_sweep_plans_runs_once_and_compares_over_seeds() {
     let dir = tmp_dir("sweep");
@@ -265,8 +266,21 @@ fn a_sweep_plans_runs_once_and_compares_over_seeds() {
     let status = |sweep: &Path| String::from_utf8_lossy(&trainer(&["sweep", "status", &s(sweep)]).stdout).into_owned();
     assert!(status(&sweep).contains("0 done, 0 running, 2 pending, 0 failed"), "{}", status(&sweep));
 
+    // Two sweeps as one queue, seed 0 only: one cell of each, then the rest.
+    let other = dir.join("sweeps/other");
+    assert!(trainer(&["sweep", "plan", &s(&spec), "--out", &s(&other)]).status.success());
+    let out = trainer(&["sweep", "run", &s(&sweep), &s(&other), "--seeds", "0", "--jobs", "2"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("1 of 1 cells to run (1 of its 2 chosen)"), "{}", stderr(&out));
+    for sweep in [&sweep, &other] {
+        assert!(status(sweep).contains("1 done, 0 running, 1 pending, 0 failed"), "{}", status(sweep));
+        assert!(status(sweep).contains("| 0 | c000__stack__dqrm__s0 | done |"), "{}", status(sweep));
+    }
+    let out = trainer(&["sweep", "run", &s(&sweep), "--seeds", "x"]);
+    assert!(!out.status.success() && stderr(&out).contains("not a seed"), "{}", stderr(&out));
     let out = trainer(&["sweep", "run", &s(&sweep), "--jobs", "2"]);
     assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("1 of 2 cells to run"), "{}", stderr(&out));
     assert!(status(&sweep).contains("2 done, 0 running, 0 pending, 0 failed"), "{}", status(&sweep));
     let cell = sweep.join("c000__stack__dqrm__s0");
     let metrics = std::fs::read(cell.join("metrics.jsonl")).expect("the cell's metrics");

@@ -37,10 +37,16 @@ enum Command {
     },
     /// Run every unfinished cell on this machine, N at a time (the cores
     /// shared out); run again after a stop to finish what is missing.
+    /// Several sweeps run as one queue, in the order given.
     Run {
-        sweep: PathBuf,
+        #[arg(required = true)]
+        sweeps: Vec<PathBuf>,
         #[arg(long, default_value_t = 1)]
         jobs: usize,
+        /// Only the cells of these training seeds (e.g. `0,1,2` or `0-2`),
+        /// to run a long sweep in parts with every variant on the same seeds.
+        #[arg(long, value_parser = parse_seeds)]
+        seeds: Option<Seeds>,
     },
     /// Write sweeps/NAME/slurm.sbatch (one array task per cell, requeued
     /// tasks resume) and, with --submit, submit it with sbatch.
@@ -55,6 +61,28 @@ enum Command {
     /// A table of the cells: pending, running, done or failed, batch steps,
     /// last greedy success.
     Status { sweep: PathBuf },
+}
+
+/// A list of seeds on the command line (a type of its own: clap reads a
+/// bare `Vec` as a repeated option).
+#[derive(Clone, Debug, PartialEq)]
+struct Seeds(Vec<u64>);
+
+/// `0,1,2`, `0-2` or a mix (`0-2,5`): the seeds, in order, each once.
+fn parse_seeds(text: &str) -> Result<Seeds, String> {
+    let number = |s: &str| s.trim().parse::<u64>().map_err(|_| format!("{s:?} is not a seed; write e.g. 0,1,2 or 0-2"));
+    let mut seeds = vec![];
+    for part in text.split(',') {
+        let (lo, hi) = match part.split_once('-') {
+            Some((lo, hi)) => (number(lo)?, number(hi)?),
+            None => (number(part)?, number(part)?),
+        };
+        if lo > hi {
+            return Err(format!("{part:?} is an empty range; write the lower seed first"));
+        }
+        seeds.extend((lo..=hi).filter(|s| !seeds.contains(s)).collect::<Vec<_>>());
+    }
+    Ok(Seeds(seeds))
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -81,10 +109,10 @@ pub fn run(args: Args) -> Result<()> {
                 }
             }
         }
-        Command::Run { sweep, jobs } => {
-            let sweep = SweepDir::open(&sweep)?;
-            let trained = local::run_local(&sweep, jobs)?;
-            eprintln!("{trained} cells trained now; all {} done", sweep.sweep.cells.len());
+        Command::Run { sweeps, jobs, seeds } => {
+            let sweeps = sweeps.iter().map(|s| SweepDir::open(s)).collect::<Result<Vec<_>>>()?;
+            let trained = local::run_local(&sweeps, &local::Selection { seeds: seeds.map(|s| s.0) }, jobs)?;
+            eprintln!("{trained} cells trained now; every chosen cell is done");
         }
         Command::Slurm { sweep, options, submit: go } => {
             let sweep = SweepDir::open(&sweep)?;
@@ -103,4 +131,19 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{parse_seeds, Seeds};
+
+    #[test]
+    fn seed_lists_read_ranges_and_lists() {
+        assert_eq!(parse_seeds("0-2,5"), Ok(Seeds(vec![0, 1, 2, 5])));
+        assert_eq!(parse_seeds("3"), Ok(Seeds(vec![3])));
+        assert_eq!(parse_seeds("1,0-1"), Ok(Seeds(vec![1, 0])));
+        assert!(parse_seeds("2-0").expect_err("a reversed range").contains("empty range"));
+        assert!(parse_seeds("a").expect_err("a word").contains("not a seed"));
+        assert!(parse_seeds("").expect_err("nothing").contains("not a seed"));
+    }
 }

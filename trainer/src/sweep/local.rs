@@ -1,7 +1,9 @@
-//! `trainer sweep run`: the unfinished cells on this machine, `jobs` at a
-//! time, each a child `trainer sweep cell` with its share of the cores and
-//! its log in `logs/`. Ctrl-C stops the children (each resumes from its
-//! latest checkpoint next time) and launches nothing more.
+//! `trainer sweep run`: the unfinished cells of one or more sweeps on this
+//! machine, as one queue `jobs` at a time (the sweeps in the order given),
+//! each a child `trainer sweep cell` with its share of the cores and its log
+//! in its sweep's `logs/`. A seed filter runs a sweep in parts, the same
+//! seeds of every cell first. Ctrl-C stops the children (each resumes from
+//! its latest checkpoint next time) and launches nothing more.
 
 use std::fs::File;
 use std::process::{Child, Command, Stdio};
@@ -12,15 +14,36 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 
 use super::status::{cell_state, CellState};
-use super::SweepDir;
+use super::{Cell, SweepDir};
 use crate::progress::bar;
 
-/// Runs every cell not yet done; returns how many were trained now.
-pub fn run_local(sweep: &SweepDir, jobs: usize) -> Result<usize> {
+/// Which cells of a sweep to run: all, or those of some seeds.
+#[derive(Clone, Debug, Default)]
+pub struct Selection {
+    /// Only the cells whose training seed is one of these (all when `None`).
+    pub seeds: Option<Vec<u64>>,
+}
+
+impl Selection {
+    fn picks(&self, cell: &Cell) -> bool {
+        self.seeds.as_ref().is_none_or(|seeds| seeds.contains(&cell.config.seed))
+    }
+}
+
+/// Runs every selected cell not yet done, of every sweep, as one queue;
+/// returns how many were trained now.
+pub fn run_local(sweeps: &[SweepDir], selection: &Selection, jobs: usize) -> Result<usize> {
     let jobs = jobs.max(1);
-    let todo = undone(sweep);
-    let total = sweep.sweep.cells.len();
-    eprintln!("sweep {}: {} of {total} cells to run, {jobs} at a time", sweep.root.display(), todo.len());
+    let mut todo = vec![];
+    for (k, sweep) in sweeps.iter().enumerate() {
+        let chosen = sweep.sweep.cells.iter().filter(|c| selection.picks(c)).count();
+        let undone = undone(sweep, selection);
+        let total = sweep.sweep.cells.len();
+        let of = if chosen == total { String::new() } else { format!(" ({chosen} of its {total} chosen)") };
+        eprintln!("sweep {}: {} of {chosen} cells to run{of}", sweep.root.display(), undone.len());
+        todo.extend(undone.into_iter().map(|index| (k, index)));
+    }
+    eprintln!("{} cells to run, {jobs} at a time", todo.len());
     if todo.is_empty() {
         return Ok(0);
     }
@@ -29,14 +52,17 @@ pub fn run_local(sweep: &SweepDir, jobs: usize) -> Result<usize> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
-    std::fs::create_dir_all(sweep.logs_dir())?;
+    for sweep in sweeps {
+        std::fs::create_dir_all(sweep.logs_dir())?;
+    }
     let exe = std::env::current_exe().context("finding the trainer binary")?;
     let pb = bar(todo.len() as u64, "cells");
-    let (mut queue, mut running, mut failed) = (todo.into_iter(), Vec::<(usize, Child)>::new(), vec![]);
+    let (mut queue, mut running, mut failed) = (todo.into_iter(), Vec::<((usize, usize), Child)>::new(), vec![]);
     let mut trained = 0;
     loop {
         while running.len() < jobs && !stop.load(Ordering::SeqCst) {
-            let Some(index) = queue.next() else { break };
+            let Some((k, index)) = queue.next() else { break };
+            let sweep = &sweeps[k];
             let log = File::create(sweep.logs_dir().join(format!("cell-{index:03}.log")))?;
             let child = Command::new(&exe)
                 .args(["sweep", "cell"])
@@ -48,7 +74,7 @@ pub fn run_local(sweep: &SweepDir, jobs: usize) -> Result<usize> {
                 .stderr(log)
                 .spawn()
                 .context("starting a cell")?;
-            running.push((index, child));
+            running.push(((k, index), child));
         }
         if stop.load(Ordering::SeqCst) {
             for (_, child) in &mut running {
@@ -63,14 +89,14 @@ pub fn run_local(sweep: &SweepDir, jobs: usize) -> Result<usize> {
         }
         std::thread::sleep(Duration::from_millis(200));
         let mut still = vec![];
-        for (index, mut child) in running {
+        for (cell, mut child) in running {
             match child.try_wait()? {
-                None => still.push((index, child)),
+                None => still.push((cell, child)),
                 Some(status) => {
                     pb.inc(1);
                     match status.success() {
                         true => trained += 1,
-                        false => failed.push(index),
+                        false => failed.push(cell),
                     }
                     pb.set_message(format!("{} failed", failed.len()));
                 }
@@ -79,18 +105,28 @@ pub fn run_local(sweep: &SweepDir, jobs: usize) -> Result<usize> {
         running = still;
     }
     pb.finish_and_clear();
-    if !failed.is_empty() {
-        bail!("cells {failed:?} failed: see `trainer sweep status` and {}", sweep.logs_dir().display());
-    }
-    let undone = undone(sweep);
-    if !undone.is_empty() {
-        bail!("cells {undone:?} are not done (another process may be running them): see `trainer sweep status`");
+    for (k, sweep) in sweeps.iter().enumerate() {
+        let failed: Vec<usize> = failed.iter().filter(|(s, _)| *s == k).map(|(_, i)| *i).collect();
+        if !failed.is_empty() {
+            bail!(
+                "cells {failed:?} of {} failed: see `trainer sweep status` and {}",
+                sweep.root.display(),
+                sweep.logs_dir().display()
+            );
+        }
+        let undone = undone(sweep, selection);
+        if !undone.is_empty() {
+            bail!(
+                "cells {undone:?} of {} are not done (another process may be running them): see `trainer sweep status`",
+                sweep.root.display()
+            );
+        }
     }
     Ok(trained)
 }
 
-/// The cells not done yet, by index.
-fn undone(sweep: &SweepDir) -> Vec<usize> {
-    let cells = sweep.sweep.cells.iter();
+/// The selected cells not done yet, by index.
+fn undone(sweep: &SweepDir, selection: &Selection) -> Vec<usize> {
+    let cells = sweep.sweep.cells.iter().filter(|c| selection.picks(c));
     cells.filter(|c| !matches!(cell_state(sweep, c), CellState::Done { .. })).map(|c| c.index).collect()
 }
