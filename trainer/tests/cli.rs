@@ -276,6 +276,8 @@ fn a_sweep_plans_runs_once_and_compares_over_seeds() {
         assert!(status(sweep).contains("1 done, 0 running, 1 pending, 0 failed"), "{}", status(sweep));
         assert!(status(sweep).contains("| 0 | c000__stack__dqrm__s0 | done |"), "{}", status(sweep));
     }
+    let out = trainer(&["sweep", "run", &s(&sweep), &s(&sweep.join(".")), "--jobs", "2"]);
+    assert!(!out.status.success() && stderr(&out).contains("is given twice"), "{}", stderr(&out));
     let out = trainer(&["sweep", "run", &s(&sweep), "--seeds", "x"]);
     assert!(!out.status.success() && stderr(&out).contains("not a seed"), "{}", stderr(&out));
     let out = trainer(&["sweep", "run", &s(&sweep), "--jobs", "2"]);

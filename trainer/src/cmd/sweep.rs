@@ -110,6 +110,15 @@ pub fn run(args: Args) -> Result<()> {
             }
         }
         Command::Run { sweeps, jobs, seeds } => {
+            let mut seen = vec![];
+            for sweep in &sweeps {
+                let path =
+                    sweep.canonicalize().with_context(|| format!("{} is not a sweep folder", sweep.display()))?;
+                if seen.contains(&path) {
+                    bail!("{} is given twice; name each sweep once", sweep.display());
+                }
+                seen.push(path);
+            }
             let sweeps = sweeps.iter().map(|s| SweepDir::open(s)).collect::<Result<Vec<_>>>()?;
             let trained = local::run_local(&sweeps, &local::Selection { seeds: seeds.map(|s| s.0) }, jobs)?;
             eprintln!("{trained} cells trained now; every chosen cell is done");
