@@ -18,7 +18,7 @@ use super::{Cell, SweepDir};
 use crate::progress::bar;
 
 /// Which cells of a sweep to run: all, or those of some seeds.
-#[derive(Clone, Debug, Default)]
+#[derive(Debug)]
 pub struct Selection {
     /// Only the cells whose training seed is one of these (all when `None`).
     pub seeds: Option<Vec<u64>>,
