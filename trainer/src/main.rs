@@ -39,6 +39,9 @@ enum Command {
     Eval(cmd::train::EvalArgs),
     /// Compare runs: success against batch steps per variant (SVG) and a table.
     Compare(cmd::compare::Args),
+    /// Evaluate every checkpoint of runs again on many more held-out test
+    /// seeds (for `compare --reeval`).
+    Reeval(cmd::reeval::Args),
     /// Draw a checkpoint's pick and place Q heatmaps for a scene (PNG).
     Heatmap(cmd::heatmap::Args),
     /// The paper's figures from checkpoints (`figure heatmaps`).
@@ -75,6 +78,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Train(args) => cmd::train::run(*args),
         Command::Eval(args) => cmd::train::eval(args),
         Command::Compare(args) => cmd::compare::run(args),
+        Command::Reeval(args) => cmd::reeval::run(args),
         Command::Heatmap(args) => cmd::heatmap::run(args),
         Command::Figure(args) => cmd::figure::run(args),
         Command::Classify(args) => cmd::classify::run(args),

@@ -11,9 +11,9 @@ use serde::{Deserialize, Serialize};
 
 /// The `format` field of every summary.
 pub const SUMMARY_FORMAT: &str = "dqrm-summary";
-/// Version 2 added each group's `curve_by_episode`; a version 1 file reads
-/// with it empty.
-pub const SUMMARY_VERSION: u32 = 2;
+/// Version 2 added each group's `curve_by_episode`, version 3
+/// `test_seeds`; older files read with them empty.
+pub const SUMMARY_VERSION: u32 = 3;
 
 /// One run's success curve.
 #[derive(Clone, Debug, PartialEq)]
@@ -103,6 +103,11 @@ pub struct Summary {
     pub format: String,
     pub version: u32,
     pub level: f64,
+    /// The test seeds of the re-evaluations the curves are drawn from
+    /// (`1000-1199`, `trainer reeval`); absent where they are the runs'
+    /// in-run evaluations.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub test_seeds: Option<String>,
     pub groups: Vec<Group>,
 }
 
@@ -113,7 +118,7 @@ pub fn summarise(runs: &[RunCurve], level: f64) -> Summary {
         by_group.entry(&r.group).or_default().push(r);
     }
     let groups = by_group.into_iter().map(|(label, runs)| group(label, &runs, level)).collect();
-    Summary { format: SUMMARY_FORMAT.into(), version: SUMMARY_VERSION, level, groups }
+    Summary { format: SUMMARY_FORMAT.into(), version: SUMMARY_VERSION, level, test_seeds: None, groups }
 }
 
 impl Group {

@@ -173,6 +173,86 @@ fn train_writes_a_complete_run_that_eval_loads_and_resume_continues() {
     assert!(stderr(&out).contains("weights are corrupt"), "{}", stderr(&out));
 }
 
+/// `trainer reeval` on the in-run evaluations' own test seeds gives their
+/// numbers exactly (the checkpoint is the policy that was evaluated), goes
+/// on where it stopped, and `compare --reeval` draws it; a run without that
+/// re-evaluation, or a summary of other evaluations, is refused.
+#[test]
+fn reeval_repeats_the_in_run_evaluations_and_compare_draws_it() {
+    let dir = tmp_dir("reeval");
+    let runs = dir.join("runs");
+    let s = |p: &Path| p.to_str().expect("utf-8").to_string();
+    let args = [
+        "train",
+        "--task",
+        "stack",
+        "--demos",
+        "2",
+        "--base",
+        "4",
+        "--batch-size",
+        "8",
+        "--batch-steps",
+        "4",
+        "--eval-every",
+        "1",
+        "--eval-episodes",
+        "3",
+        "--checkpoint-every",
+        "1",
+        "--runs-dir",
+        &s(&runs),
+    ];
+    let out = trainer(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let run = the_run(&runs);
+    let out = trainer(&["reeval", &s(&runs), "--test-seeds", "0-2"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("1 runs, 4 checkpoints to evaluate on test seeds 0-2 (3 episodes each)"),
+        "{}",
+        stderr(&out)
+    );
+    let lines = |p: &Path| -> Vec<serde_json::Value> {
+        let text = std::fs::read_to_string(p).expect("records");
+        text.lines().map(|l| serde_json::from_str(l).expect("JSON")).collect()
+    };
+    let reeval = lines(&run.join("reeval/test-0-2.jsonl"));
+    assert_eq!(reeval.len(), 4, "one record per checkpoint");
+    let evals: Vec<serde_json::Value> =
+        lines(&run.join("metrics.jsonl")).into_iter().filter(|r| r["kind"] == "eval").collect();
+    let mut matched = 0;
+    for e in &evals {
+        let Some(r) = reeval.iter().find(|r| r["batch_step"] == e["batch_step"]) else { continue };
+        for key in ["episode", "charts/success_rate", "charts/mean_return", "charts/steps_to_goal"] {
+            assert_eq!(r[key], e[key], "{key} at batch step {}", e["batch_step"]);
+        }
+        matched += 1;
+    }
+    assert!(matched >= 2, "{matched} of {} evaluations have a checkpoint", evals.len());
+    let out = trainer(&["reeval", &s(&run), "--test-seeds", "0-2"]);
+    assert!(stderr(&out).contains("0 checkpoints to evaluate"), "{}", stderr(&out));
+    assert_eq!(lines(&run.join("reeval/test-0-2.jsonl")).len(), 4, "nothing evaluated twice");
+
+    let figure = dir.join("figures/reeval.svg");
+    let out = trainer(&["compare", &s(&runs), "--reeval", "0-2", "--out", &s(&figure)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let summary_path = dir.join("figures/summary.json");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary_path).expect("summary")).expect("JSON");
+    assert_eq!(
+        (summary["version"].clone(), summary["test_seeds"].clone()),
+        (serde_json::json!(3), serde_json::json!("0-2"))
+    );
+    assert_eq!(summary["groups"][0]["curve"].as_array().map(Vec::len), Some(4), "a point per checkpoint");
+    let out = trainer(&["compare", &s(&runs), "--reeval", "5-9"]);
+    assert!(!out.status.success() && stderr(&out).contains("run `trainer reeval"), "{}", stderr(&out));
+    let out = trainer(&["compare", &s(&summary_path), "--out", &s(&dir.join("x.svg"))]);
+    assert!(!out.status.success() && stderr(&out).contains("draw it with --reeval 0-2"), "{}", stderr(&out));
+    let out = trainer(&["reeval", &s(&run), "--test-seeds", "9-3"]);
+    assert!(!out.status.success() && stderr(&out).contains("comes before the first"), "{}", stderr(&out));
+}
+
 /// `--buffer-demos 0`: the RM is built from the demonstrations, none of
 /// which enter the buffer, and training runs on exploration alone.
 #[test]

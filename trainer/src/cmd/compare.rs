@@ -11,6 +11,7 @@ use anyhow::{bail, Context, Result};
 use dqrm_shared::metrics::{success_by_episode, success_curve};
 
 use crate::files::write_atomic;
+use crate::rundir::reeval::TestSeeds;
 use crate::rundir::{self, RunDir};
 use crate::summary::{summarise, Axis, RunCurve, Summary, SUMMARY_FORMAT, SUMMARY_VERSION};
 use crate::sweep::spec::axis_text;
@@ -39,10 +40,17 @@ pub struct Args {
     /// reaching `--level` stayed at or above this.
     #[arg(long, default_value_t = 0.8)]
     hold: f64,
+    /// Draw each run's re-evaluation on these test seeds (`trainer reeval`,
+    /// e.g. `1000-1199`) instead of its in-run evaluations.
+    #[arg(long)]
+    reeval: Option<TestSeeds>,
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let summary = gather(&args.runs, args.level)?;
+    let summary = gather(&args.runs, args.level, args.reeval)?;
+    if let Some(seeds) = args.reeval {
+        println!("Re-evaluated on test seeds {seeds} (`trainer reeval`), a point per checkpoint:\n");
+    }
     print!("{}", table(&summary, args.hold));
     let sweep = (args.runs.len() == 1).then(|| SweepDir::open(&args.runs[0]).ok()).flatten();
     let out = match (&args.out, &sweep) {
@@ -65,14 +73,19 @@ pub fn run(args: Args) -> Result<()> {
 
 /// The summary of the runs under `paths` and the groups of the
 /// `summary.json` files among them, each group once.
-fn gather(paths: &[PathBuf], level: f64) -> Result<Summary> {
+fn gather(paths: &[PathBuf], level: f64, reeval: Option<TestSeeds>) -> Result<Summary> {
     let (files, runs): (Vec<PathBuf>, Vec<PathBuf>) = paths.iter().cloned().partition(|p| p.is_file());
-    let mut summary = summarise(&if runs.is_empty() { vec![] } else { load(&runs)? }, level);
+    let mut summary = summarise(&if runs.is_empty() { vec![] } else { load(&runs, reeval)? }, level);
+    summary.test_seeds = reeval.map(|s| s.to_string());
     for file in &files {
         let committed = read_summary(file)?;
         if committed.level != level {
             let at = committed.level;
             bail!("{} was summarised at --level {at}: pass --level {at} to draw it", file.display());
+        }
+        if committed.test_seeds != summary.test_seeds {
+            let on = committed.test_seeds.as_ref().map_or("without --reeval".into(), |s| format!("with --reeval {s}"));
+            bail!("{} holds other evaluations: draw it {on}", file.display());
         }
         summary.groups.extend(committed.groups);
     }
@@ -146,29 +159,15 @@ fn table(summary: &Summary, hold: f64) -> String {
     out
 }
 
-/// The runs under `paths`: each path is a run folder, a sweep folder or a
-/// folder of run folders.
-fn load(paths: &[PathBuf]) -> Result<Vec<RunCurve>> {
+/// The curves of the runs under `paths` (run folders, sweep folders or
+/// folders of run folders): their in-run evaluations, or their
+/// re-evaluations on `reeval`'s test seeds.
+fn load(paths: &[PathBuf], reeval: Option<TestSeeds>) -> Result<Vec<RunCurve>> {
     let mut out = vec![];
-    for path in paths {
-        if rundir::is_run(path) {
-            // A sweep's cell on its own still groups by its sweep's axes.
-            let sweep = path.parent().and_then(|p| SweepDir::open(p).ok());
-            let run = RunDir::open(path)?;
-            out.push(curve(&run, &axes_label(sweep.as_ref(), &run))?);
-            continue;
-        }
-        if !path.is_dir() {
-            bail!("{} is neither a run folder nor a folder of runs", path.display());
-        }
-        let sweep = SweepDir::open(path).ok();
-        for listed in rundir::list(path)? {
-            let (run, _) = listed.run.map_err(anyhow::Error::msg).with_context(|| format!("run {}", listed.name))?;
-            out.push(curve(&run, &axes_label(sweep.as_ref(), &run))?);
-        }
-    }
-    if out.is_empty() {
-        bail!("no run folders (with config.json) in {paths:?}");
+    for run in rundir::runs_in(paths)? {
+        // A sweep's cell groups by its sweep's axes.
+        let sweep = run.root.parent().and_then(|p| SweepDir::open(p).ok());
+        out.push(curve(&run, &axes_label(sweep.as_ref(), &run), reeval)?);
     }
     Ok(out)
 }
@@ -184,11 +183,21 @@ fn axes_label(sweep: Option<&SweepDir>, run: &RunDir) -> String {
 }
 
 /// A run's curve, grouped by task, variant and `extra`.
-fn curve(run: &RunDir, extra: &str) -> Result<RunCurve> {
+fn curve(run: &RunDir, extra: &str, reeval: Option<TestSeeds>) -> Result<RunCurve> {
     let config = run.read_config()?;
     let name = run.root.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let group = format!("{} {} {extra}", config.task, config.variant.label()).trim_end().to_string();
-    let metrics = run.read_metrics()?;
+    let metrics = match reeval {
+        None => run.read_metrics()?,
+        Some(seeds) => {
+            let records = run.read_reeval(seeds)?;
+            if records.is_empty() {
+                let root = run.root.display();
+                bail!("{root} has no re-evaluation on test seeds {seeds}: run `trainer reeval {root} --test-seeds {seeds}` first");
+            }
+            records
+        }
+    };
     Ok(RunCurve {
         name,
         group,

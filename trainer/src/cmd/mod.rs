@@ -8,6 +8,7 @@ pub mod demos;
 pub mod figure;
 pub mod heatmap;
 pub mod index;
+pub mod reeval;
 pub mod render;
 pub mod replay;
 pub mod rm;

@@ -3,6 +3,7 @@
 
 use std::fs;
 use std::io::Write;
+use std::path::Path;
 
 use anyhow::{Context, Result};
 use dqrm_shared::metrics::{parse_complete_lines, MetricRecord};
@@ -13,20 +14,12 @@ use crate::files::write_atomic;
 impl RunDir {
     /// Appends one record as a line.
     pub fn append_metrics(&self, record: &MetricRecord) -> Result<()> {
-        let path = self.metrics_path();
-        let mut f = fs::OpenOptions::new().create(true).append(true).open(&path)?;
-        f.write_all(format!("{}\n", record.to_json_line()).as_bytes())?;
-        f.sync_data().with_context(|| format!("appending to {}", path.display()))
+        append_record(&self.metrics_path(), record)
     }
 
     /// Every complete record so far (none before the first is written).
     pub fn read_metrics(&self) -> Result<Vec<MetricRecord>> {
-        let path = self.metrics_path();
-        match fs::read_to_string(&path) {
-            Ok(text) => Ok(parse_complete_lines(&text)),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(vec![]),
-            Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
-        }
+        read_records(&self.metrics_path())
     }
 
     /// Rewinds `metrics.jsonl` to a checkpoint before a resume: keeps the
@@ -42,6 +35,23 @@ impl RunDir {
         let complete = text.rsplit_once('\n').map_or("", |(lines, _)| lines);
         let kept: String = complete.lines().filter(|l| before(l)).map(|l| format!("{l}\n")).collect();
         write_atomic(&path, kept.as_bytes())
+    }
+}
+
+/// Appends `record` to the JSON Lines file at `path` as one fsynced line.
+pub(super) fn append_record(path: &Path, record: &MetricRecord) -> Result<()> {
+    let mut f = fs::OpenOptions::new().create(true).append(true).open(path)?;
+    f.write_all(format!("{}\n", record.to_json_line()).as_bytes())?;
+    f.sync_data().with_context(|| format!("appending to {}", path.display()))
+}
+
+/// The complete records of the JSON Lines file at `path` (none if it is
+/// not there yet).
+pub(super) fn read_records(path: &Path) -> Result<Vec<MetricRecord>> {
+    match fs::read_to_string(path) {
+        Ok(text) => Ok(parse_complete_lines(&text)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(vec![]),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
     }
 }
 

@@ -3,8 +3,9 @@
 //! `checkpoints/step-<n>/` and `latest`. Training, evaluation, `compare`,
 //! sweeps and the lab server read and write run folders only through this
 //! module: its names, [`is_run`], [`list`], the config file
-//! ([`config_file`]), the metrics ([`metrics`]) and checkpoints
-//! ([`checkpoints`]).
+//! ([`config_file`]), the metrics ([`metrics`]), checkpoints
+//! ([`checkpoints`]) and their re-evaluations on more test seeds
+//! ([`reeval`], in `reeval/`).
 //!
 //! Every file is written atomically (temporary file, fsync, rename); a
 //! checkpoint folder appears whole or not at all; `metrics.jsonl` is
@@ -14,6 +15,7 @@
 pub mod checkpoints;
 pub mod config_file;
 pub mod metrics;
+pub mod reeval;
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -82,6 +84,10 @@ impl RunDir {
                 _ => {}
             }
             fs::create_dir_all(root.join(dir)).with_context(|| format!("creating {}", root.join(dir).display()))?;
+        }
+        match fs::remove_dir_all(root.join(reeval::REEVAL_DIR)) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e.into()),
+            _ => {}
         }
         Ok(Self { root: root.to_path_buf() })
     }
@@ -197,6 +203,30 @@ pub fn list(base: &Path) -> Result<Vec<Listed>> {
         out.push(Listed { name, run: read });
     }
     out.sort_by(|a, b| a.name.cmp(&b.name));
+    Ok(out)
+}
+
+/// The runs `paths` name, in order: each path a run folder, or a folder of
+/// run folders (a sweep folder is one). A run whose config does not read
+/// is an error, as is a path that holds no run.
+pub fn runs_in(paths: &[PathBuf]) -> Result<Vec<RunDir>> {
+    let mut out = vec![];
+    for path in paths {
+        if is_run(path) {
+            out.push(RunDir::open(path)?);
+            continue;
+        }
+        if !path.is_dir() {
+            bail!("{} is neither a run folder nor a folder of runs", path.display());
+        }
+        for listed in list(path)? {
+            let (run, _) = listed.run.map_err(anyhow::Error::msg).with_context(|| format!("run {}", listed.name))?;
+            out.push(run);
+        }
+    }
+    if out.is_empty() {
+        bail!("no run folders (with {CONFIG_FILE}) in {paths:?}");
+    }
     Ok(out)
 }
 

@@ -356,7 +356,7 @@ fn load_latest(
 
 /// The labelling function of `--labels learned`: the classifier folder's,
 /// checked to be for the run's task and camera.
-fn load_labels(config: &TrainConfig, device: &Device) -> Result<Option<Arc<LearnedLabels>>> {
+pub(crate) fn load_labels(config: &TrainConfig, device: &Device) -> Result<Option<Arc<LearnedLabels>>> {
     use dqrm_shared::net::classifier::{ClassifierMeta, CLASSIFIER_META_FILE, CLASSIFIER_WEIGHTS_FILE};
     let Some(dir) = config.classifier.as_ref().filter(|_| config.labels == Labels::Learned) else { return Ok(None) };
     let read =

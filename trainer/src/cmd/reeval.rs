@@ -1,0 +1,92 @@
+//! `trainer reeval`: every checkpoint of some runs evaluated again,
+//! greedily, on many held-out test seeds that the runs never evaluated on
+//! (`crate::rundir::reeval`). A run's in-run evaluations use its first few
+//! test seeds, the same ones each time, and 20 scenes say little: a policy
+//! that solves 90% of all scenes solves 15 or fewer of 20 drawn at random
+//! with probability 4.3% (binomial), so the 80 evaluations of a long run
+//! dip below 80% by chance alone. 200 scenes narrow that to 1 in 100,000.
+//! `trainer compare --reeval` then draws the re-evaluated curves.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use dqrm_shared::env::EnvConfig;
+use dqrm_shared::metrics::{At, EvalMetrics, Event, MetricRecord};
+
+use crate::rundir::reeval::TestSeeds;
+use crate::rundir::{self, RunDir};
+use crate::summary::lowest_after;
+use crate::train::agent::Agent;
+use crate::train::eval::evaluate;
+use crate::train::run::{load_labels, select_device};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Run folders, sweep folders or folders of run folders.
+    #[arg(required = true, num_args = 1..)]
+    runs: Vec<PathBuf>,
+    /// The held-out test seeds, FIRST-LAST (in-run evaluations use 0, 1, …,
+    /// so keep these clear of them).
+    #[arg(long, default_value = "1000-1199")]
+    test_seeds: TestSeeds,
+    /// Device: flex or wgpu.
+    #[arg(long, default_value = "flex")]
+    device: String,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let runs = rundir::runs_in(&args.runs)?;
+    let device = select_device(&args.device)?;
+    let seeds = args.test_seeds;
+    let mut todo = vec![];
+    for run in &runs {
+        let done: Vec<u64> = run.read_reeval(seeds)?.iter().map(|r| r.at.batch_step).collect();
+        let listed = run.list_checkpoints()?;
+        todo.extend(listed.into_iter().filter(|c| !done.contains(&c.meta.batch_steps)).map(|c| (run, c)));
+    }
+    eprintln!(
+        "reeval: {} runs, {} checkpoints to evaluate on test seeds {seeds} ({} episodes each)",
+        runs.len(),
+        todo.len(),
+        seeds.count()
+    );
+    let bar = crate::progress::bar(todo.len() as u64, "checkpoints");
+    let mut labels = std::collections::HashMap::new();
+    for (run, listed) in todo {
+        let checkpoint = run.checkpoint(&listed.name);
+        let mut agent = Agent::load(&checkpoint, device.clone())?;
+        if !labels.contains_key(&run.root) {
+            labels.insert(run.root.clone(), load_labels(&run.read_config()?, &device)?);
+        }
+        agent.labels = labels[&run.root].clone();
+        let env_config = EnvConfig::paper(agent.spec.task).with_resolution(agent.spec.input.resolution);
+        let (result, _) = evaluate(&agent, env_config, seeds.range(), &listed.name);
+        let m = &listed.meta;
+        let at = At { batch_step: m.batch_steps, episode: m.episodes, env_steps: m.env_steps, wall_s: 0.0 };
+        let event = Event::Eval(EvalMetrics {
+            success_rate: result.success_rate,
+            mean_return: result.mean_return,
+            steps_to_goal: result.steps_to_goal,
+        });
+        run.append_reeval(seeds, &MetricRecord { at, event })
+            .with_context(|| format!("recording {}", checkpoint.dir.display()))?;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    for run in &runs {
+        println!("{}", line(run, seeds)?);
+    }
+    Ok(())
+}
+
+/// What a run's re-evaluation says: how many checkpoints, the first at
+/// ≥90%, the lowest after it, the last.
+fn line(run: &RunDir, seeds: TestSeeds) -> Result<String> {
+    let curve = dqrm_shared::metrics::success_curve(&run.read_reeval(seeds)?);
+    let name = run.root.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let pct = |v: f64| format!("{:.1}%", 100.0 * v);
+    let first = curve.iter().find(|p| p.1 >= 0.9).map_or("never".into(), |p| p.0.to_string());
+    let low = lowest_after(&curve, 0.9).map_or("-".into(), pct);
+    let last = curve.last().map_or("-".into(), |p| format!("{} at batch step {}", pct(p.1), p.0));
+    Ok(format!("{name}: {} checkpoints; first ≥90% at {first}, lowest after it {low}; last {last}", curve.len()))
+}
