@@ -3,22 +3,29 @@
 //! (`crate::rundir::reeval`). A run's in-run evaluations use its first few
 //! test seeds, the same ones each time, and 20 scenes say little: a policy
 //! that solves 90% of all scenes solves 15 or fewer of 20 drawn at random
-//! with probability 4.3% (binomial), so the 80 evaluations of a long run
-//! dip below 80% by chance alone. 200 scenes narrow that to 1 in 100,000.
+//! with probability 4.3% (binomial): were each of a 2,000-batch-step run's
+//! 84 evaluations a fresh draw, a policy steady at 90% would read below 80%
+//! at least once with probability 97.5%. With 200 scenes one reading below
+//! 80% has probability 1 in 100,000.
 //! `trainer compare --reeval` then draws the re-evaluated curves.
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
+use burn::prelude::Device;
 use dqrm_shared::env::EnvConfig;
 use dqrm_shared::metrics::{At, EvalMetrics, Event, MetricRecord};
 
+use crate::rundir::checkpoints::Listed;
 use crate::rundir::reeval::TestSeeds;
 use crate::rundir::{self, RunDir};
 use crate::summary::lowest_after;
 use crate::train::agent::Agent;
 use crate::train::eval::evaluate;
 use crate::train::run::{load_labels, select_device};
+
+/// What `load_labels` gives: the run's learned labelling function, if any.
+type Labels = Option<std::sync::Arc<crate::train::agent::LearnedLabels>>;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -41,42 +48,47 @@ pub fn run(args: Args) -> Result<()> {
     let mut todo = vec![];
     for run in &runs {
         let done: Vec<u64> = run.read_reeval(seeds)?.iter().map(|r| r.at.batch_step).collect();
-        let listed = run.list_checkpoints()?;
-        todo.extend(listed.into_iter().filter(|c| !done.contains(&c.meta.batch_steps)).map(|c| (run, c)));
+        let mut listed = run.list_checkpoints()?;
+        listed.retain(|c| !done.contains(&c.meta.batch_steps));
+        todo.push((run, listed));
     }
+    let total: usize = todo.iter().map(|(_, listed)| listed.len()).sum();
     eprintln!(
-        "reeval: {} runs, {} checkpoints to evaluate on test seeds {seeds} ({} episodes each)",
+        "reeval: {} runs, {total} checkpoints to evaluate on test seeds {seeds} ({} episodes each)",
         runs.len(),
-        todo.len(),
         seeds.count()
     );
-    let bar = crate::progress::bar(todo.len() as u64, "checkpoints");
-    let mut labels = std::collections::HashMap::new();
-    for (run, listed) in todo {
-        let checkpoint = run.checkpoint(&listed.name);
-        let mut agent = Agent::load(&checkpoint, device.clone())?;
-        if !labels.contains_key(&run.root) {
-            labels.insert(run.root.clone(), load_labels(&run.read_config()?, &device)?);
+    let bar = crate::progress::bar(total as u64, "checkpoints");
+    for (run, listed) in todo.into_iter().filter(|(_, listed)| !listed.is_empty()) {
+        // Learned labels are the run's classifier, as in its own evaluations.
+        let labels = load_labels(&run.read_config()?, &device)?;
+        for checkpoint in listed {
+            reevaluate(run, &checkpoint, seeds, &device, labels.clone())?;
+            bar.inc(1);
         }
-        agent.labels = labels[&run.root].clone();
-        let env_config = EnvConfig::paper(agent.spec.task).with_resolution(agent.spec.input.resolution);
-        let (result, _) = evaluate(&agent, env_config, seeds.range(), &listed.name);
-        let m = &listed.meta;
-        let at = At { batch_step: m.batch_steps, episode: m.episodes, env_steps: m.env_steps, wall_s: 0.0 };
-        let event = Event::Eval(EvalMetrics {
-            success_rate: result.success_rate,
-            mean_return: result.mean_return,
-            steps_to_goal: result.steps_to_goal,
-        });
-        run.append_reeval(seeds, &MetricRecord { at, event })
-            .with_context(|| format!("recording {}", checkpoint.dir.display()))?;
-        bar.inc(1);
     }
     bar.finish_and_clear();
     for run in &runs {
         println!("{}", line(run, seeds)?);
     }
     Ok(())
+}
+
+/// Evaluates one checkpoint of `run` on `seeds` and records it.
+fn reevaluate(run: &RunDir, listed: &Listed, seeds: TestSeeds, device: &Device, labels: Labels) -> Result<()> {
+    let checkpoint = run.checkpoint(&listed.name);
+    let agent = Agent { labels, ..Agent::load(&checkpoint, device.clone())? };
+    let env_config = EnvConfig::paper(agent.spec.task).with_resolution(agent.spec.input.resolution);
+    let (result, _) = evaluate(&agent, env_config, seeds.range(), &listed.name);
+    let m = &listed.meta;
+    let at = At { batch_step: m.batch_steps, episode: m.episodes, env_steps: m.env_steps, wall_s: 0.0 };
+    let event = Event::Eval(EvalMetrics {
+        success_rate: result.success_rate,
+        mean_return: result.mean_return,
+        steps_to_goal: result.steps_to_goal,
+    });
+    run.append_reeval(seeds, &MetricRecord { at, event })
+        .with_context(|| format!("recording {}", checkpoint.dir.display()))
 }
 
 /// What a run's re-evaluation says: how many checkpoints, the first at
