@@ -79,7 +79,17 @@ fn a_sweep_on_slurm_survives_a_requeue_and_equals_the_local_run() {
     wait_for("cell 0 to pass its 5th checkpoint", || latest_step(&cell0) >= 5);
     assert!(!cell0.join("result.json").exists(), "cell 0 finished before it could be requeued: make it longer");
     let stopped_at = latest_step(&cell0);
-    run("scontrol", &["requeue", &format!("{job}_0")]);
+    let task0 = format!("{job}_0");
+    run("scontrol", &["requeue", &task0]);
+    // Slurm holds a requeued job for 120 s (pending, reason BeginTime), then
+    // waits for its next scheduling pass: about 3 minutes of CI measured
+    // here. An administrator's `StartTime=now` lets it start at once; the
+    // resume is the same either way.
+    wait_for("the requeued task to be held", || {
+        let out = Command::new("squeue").args(["-h", "-j", &task0, "-o", "%r"]).output().expect("squeue runs");
+        String::from_utf8_lossy(&out.stdout).contains("BeginTime")
+    });
+    run("scontrol", &["update", &format!("JobId={task0}"), "StartTime=now"]);
     wait_for("the job to leave the queue", || {
         let out = Command::new("squeue").args(["-h", "-j", &job]).output().expect("squeue runs");
         out.status.success() && out.stdout.iter().all(u8::is_ascii_whitespace)
