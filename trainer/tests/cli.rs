@@ -360,9 +360,14 @@ fn a_sweep_plans_runs_once_and_compares_over_seeds() {
     assert!(!out.status.success() && stderr(&out).contains("is given twice"), "{}", stderr(&out));
     let out = trainer(&["sweep", "run", &s(&sweep), "--seeds", "x"]);
     assert!(!out.status.success() && stderr(&out).contains("not a seed"), "{}", stderr(&out));
-    let out = trainer(&["sweep", "run", &s(&sweep), "--jobs", "2"]);
+    let out = trainer(&["sweep", "run", &s(&sweep), "--jobs", "2", "--threads", "1"]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(stderr(&out).contains("1 of 2 cells to run"), "{}", stderr(&out));
+    assert!(stderr(&out).contains("1 cells to run, 2 at a time, 1 thread each"), "{}", stderr(&out));
+    let log = std::fs::read_to_string(sweep.join("logs/cell-001.log")).expect("cell 1's log");
+    assert!(log.contains("cell 1 (c001__stack__dqrm__s1): starting, 1 thread\n"), "--threads reaches the cell: {log}");
+    let out = trainer(&["sweep", "run", &s(&sweep), "--threads", "0"]);
+    assert!(!out.status.success(), "--threads 0 is refused");
     assert!(status(&sweep).contains("2 done, 0 running, 0 pending, 0 failed"), "{}", status(&sweep));
     let cell = sweep.join("c000__stack__dqrm__s0");
     let metrics = std::fs::read(cell.join("metrics.jsonl")).expect("the cell's metrics");

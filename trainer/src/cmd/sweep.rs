@@ -43,6 +43,12 @@ enum Command {
         sweeps: Vec<PathBuf>,
         #[arg(long, default_value_t = 1)]
         jobs: usize,
+        /// Threads of each cell's network (default: the machine's cores
+        /// shared out among the jobs). Set it when other work shares the
+        /// machine: two sweeps run side by side each think they own every
+        /// core, and their threads' busy waits then cost both.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        threads: Option<u64>,
         /// Only the cells of these training seeds (e.g. `0,1,2` or `0-2`),
         /// to run a long sweep in parts with every variant on the same seeds.
         #[arg(long, value_parser = parse_seeds)]
@@ -109,7 +115,7 @@ pub fn run(args: Args) -> Result<()> {
                 }
             }
         }
-        Command::Run { sweeps, jobs, seeds } => {
+        Command::Run { sweeps, jobs, threads, seeds } => {
             let mut seen = vec![];
             for sweep in &sweeps {
                 let path =
@@ -120,7 +126,8 @@ pub fn run(args: Args) -> Result<()> {
                 seen.push(path);
             }
             let sweeps = sweeps.iter().map(|s| SweepDir::open(s)).collect::<Result<Vec<_>>>()?;
-            let trained = local::run_local(&sweeps, &local::Selection { seeds: seeds.map(|s| s.0) }, jobs)?;
+            let selection = local::Selection { seeds: seeds.map(|s| s.0) };
+            let trained = local::run_local(&sweeps, &selection, jobs, threads.map(|t| t as usize))?;
             eprintln!("{trained} cells trained now; every chosen cell is done");
         }
         Command::Slurm { sweep, options, submit: go } => {

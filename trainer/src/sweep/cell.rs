@@ -92,7 +92,9 @@ pub fn run_cell(sweep: &SweepDir, index: usize) -> Result<Outcome> {
         true => RunDir::open(&root)?,
         false => RunDir::fresh(&root)?,
     };
-    eprintln!("cell {index} ({}): {}", cell.name, if resumable { "resuming" } else { "starting" });
+    let threads = rayon::current_num_threads();
+    let what = if resumable { "resuming" } else { "starting" };
+    eprintln!("cell {index} ({}): {what}, {threads} thread{}", cell.name, if threads == 1 { "" } else { "s" });
     match train(&cell.config, &run, resumable) {
         Ok(_) => {
             let _ = fs::remove_file(root.join(FAILED_FILE));

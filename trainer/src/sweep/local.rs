@@ -30,9 +30,10 @@ impl Selection {
     }
 }
 
-/// Runs every selected cell not yet done, of every sweep, as one queue;
+/// Runs every selected cell not yet done, of every sweep, as one queue,
+/// `jobs` at a time with `threads` each (default: the cores shared out);
 /// returns how many were trained now.
-pub fn run_local(sweeps: &[SweepDir], selection: &Selection, jobs: usize) -> Result<usize> {
+pub fn run_local(sweeps: &[SweepDir], selection: &Selection, jobs: usize, threads: Option<usize>) -> Result<usize> {
     let jobs = jobs.max(1);
     let mut todo = vec![];
     for (k, sweep) in sweeps.iter().enumerate() {
@@ -43,12 +44,13 @@ pub fn run_local(sweeps: &[SweepDir], selection: &Selection, jobs: usize) -> Res
         eprintln!("sweep {}: {} of {chosen} cells to run{of}", sweep.root.display(), undone.len());
         todo.extend(undone.into_iter().map(|index| (k, index)));
     }
-    eprintln!("{} cells to run, {jobs} at a time", todo.len());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = threads.unwrap_or(cores / jobs).max(1);
+    let plural = if threads == 1 { "" } else { "s" };
+    eprintln!("{} cells to run, {jobs} at a time, {threads} thread{plural} each", todo.len());
     if todo.is_empty() {
         return Ok(0);
     }
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let threads = (cores / jobs).max(1);
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
