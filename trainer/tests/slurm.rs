@@ -82,9 +82,10 @@ fn a_sweep_on_slurm_survives_a_requeue_and_equals_the_local_run() {
     let task0 = format!("{job}_0");
     run("scontrol", &["requeue", &task0]);
     // Slurm holds a requeued job for 120 s (pending, reason BeginTime), then
-    // waits for its next scheduling pass: about 3 minutes of CI measured
-    // here. An administrator's `StartTime=now` lets it start at once; the
-    // resume is the same either way.
+    // waits for its next scheduling pass: the task started again 175 s after
+    // the requeue, measured here with squeue. An administrator's
+    // `StartTime=now` lets it start at once; the resume is the same either
+    // way.
     wait_for("the requeued task to be held", || {
         let out = Command::new("squeue").args(["-h", "-j", &task0, "-o", "%r"]).output().expect("squeue runs");
         String::from_utf8_lossy(&out.stdout).contains("BeginTime")

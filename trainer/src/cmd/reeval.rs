@@ -10,6 +10,7 @@
 //! `trainer compare --reeval` then draws the re-evaluated curves.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use burn::prelude::Device;
@@ -20,12 +21,9 @@ use crate::rundir::checkpoints::Listed;
 use crate::rundir::reeval::TestSeeds;
 use crate::rundir::{self, RunDir};
 use crate::summary::lowest_after;
-use crate::train::agent::Agent;
+use crate::train::agent::{Agent, LearnedLabels};
 use crate::train::eval::evaluate;
 use crate::train::run::{load_labels, select_device};
-
-/// What `load_labels` gives: the run's learned labelling function, if any.
-type Labels = Option<std::sync::Arc<crate::train::agent::LearnedLabels>>;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -75,7 +73,13 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 /// Evaluates one checkpoint of `run` on `seeds` and records it.
-fn reevaluate(run: &RunDir, listed: &Listed, seeds: TestSeeds, device: &Device, labels: Labels) -> Result<()> {
+fn reevaluate(
+    run: &RunDir,
+    listed: &Listed,
+    seeds: TestSeeds,
+    device: &Device,
+    labels: Option<Arc<LearnedLabels>>,
+) -> Result<()> {
     let checkpoint = run.checkpoint(&listed.name);
     let agent = Agent { labels, ..Agent::load(&checkpoint, device.clone())? };
     let env_config = EnvConfig::paper(agent.spec.task).with_resolution(agent.spec.input.resolution);

@@ -47,8 +47,8 @@ enum Command {
         /// shared out among the jobs). Set it when other work shares the
         /// machine: two sweeps run side by side each think they own every
         /// core, and their threads' busy waits then cost both.
-        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
-        threads: Option<u64>,
+        #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+        threads: Option<usize>,
         /// Only the cells of these training seeds (e.g. `0,1,2` or `0-2`),
         /// to run a long sweep in parts with every variant on the same seeds.
         #[arg(long, value_parser = parse_seeds)]
@@ -127,7 +127,7 @@ pub fn run(args: Args) -> Result<()> {
             }
             let sweeps = sweeps.iter().map(|s| SweepDir::open(s)).collect::<Result<Vec<_>>>()?;
             let selection = local::Selection { seeds: seeds.map(|s| s.0) };
-            let trained = local::run_local(&sweeps, &selection, jobs, threads.map(|t| t as usize))?;
+            let trained = local::run_local(&sweeps, &selection, jobs, threads)?;
             eprintln!("{trained} cells trained now; every chosen cell is done");
         }
         Command::Slurm { sweep, options, submit: go } => {

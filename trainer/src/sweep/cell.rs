@@ -11,7 +11,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use super::SweepDir;
+use super::{threads_text, SweepDir};
 use crate::rundir::{self, RunDir};
 use crate::train::run::train;
 
@@ -92,9 +92,8 @@ pub fn run_cell(sweep: &SweepDir, index: usize) -> Result<Outcome> {
         true => RunDir::open(&root)?,
         false => RunDir::fresh(&root)?,
     };
-    let threads = rayon::current_num_threads();
     let what = if resumable { "resuming" } else { "starting" };
-    eprintln!("cell {index} ({}): {what}, {threads} thread{}", cell.name, if threads == 1 { "" } else { "s" });
+    eprintln!("cell {index} ({}): {what}, {}", cell.name, threads_text(rayon::current_num_threads()));
     match train(&cell.config, &run, resumable) {
         Ok(_) => {
             let _ = fs::remove_file(root.join(FAILED_FILE));

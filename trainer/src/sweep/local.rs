@@ -14,7 +14,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 
 use super::status::{cell_state, CellState};
-use super::{Cell, SweepDir};
+use super::{threads_text, Cell, SweepDir};
 use crate::progress::bar;
 
 /// Which cells of a sweep to run: all, or those of some seeds.
@@ -46,8 +46,7 @@ pub fn run_local(sweeps: &[SweepDir], selection: &Selection, jobs: usize, thread
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let threads = threads.unwrap_or(cores / jobs).max(1);
-    let plural = if threads == 1 { "" } else { "s" };
-    eprintln!("{} cells to run, {jobs} at a time, {threads} thread{plural} each", todo.len());
+    eprintln!("{} cells to run, {jobs} at a time, {} each", todo.len(), threads_text(threads));
     if todo.is_empty() {
         return Ok(0);
     }

@@ -109,3 +109,9 @@ impl SweepDir {
         self.root.join(LOGS_DIR)
     }
 }
+
+/// "1 thread", "2 threads": how sweep messages and cell logs say a cell's
+/// thread count.
+pub(crate) fn threads_text(threads: usize) -> String {
+    format!("{threads} thread{}", if threads == 1 { "" } else { "s" })
+}
