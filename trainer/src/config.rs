@@ -171,6 +171,17 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 0.0)]
     #[serde(default)]
     pub demo_margin: f32,
+    /// With `--demo-margin`: pixels within this distance (metres on the
+    /// table, between pixel centres) of the demonstrated one are exempt
+    /// from the margin, as the same pick or place. 0 (default) exempts the
+    /// demonstrated pixel alone: DQfD's loss. Below one pixel (7.8 mm at
+    /// 64×32) it changes nothing. At 320×160 a pixel is 1.6 mm, and no
+    /// smooth heatmap puts its neighbour `margin` below it: the kitting
+    /// runs' loss stayed at the margin for 1,000 batch steps while the
+    /// 64×32 runs' fell 50-fold (docs/RESULTS.md).
+    #[arg(long, default_value_t = 0.0)]
+    #[serde(default)]
+    pub demo_margin_radius: f32,
     /// Weight averaging of the policy (Nikishin et al. 2018): the policy
     /// that is evaluated and saved in checkpoints is an exponential moving
     /// average of the online network's weights, `average ← decay·average +
@@ -268,6 +279,10 @@ impl TrainConfig {
         check((0.0..=1.0).contains(&self.explore_occupied), "--explore-occupied must be in [0, 1]")?;
         check(self.gamma > 0.0 && self.gamma <= 1.0, "--gamma must be in (0, 1]")?;
         check(self.demo_margin >= 0.0 && self.demo_margin.is_finite(), "--demo-margin must be 0 or more")?;
+        check(
+            self.demo_margin_radius >= 0.0 && self.demo_margin_radius.is_finite(),
+            "--demo-margin-radius must be 0 or more (metres; e.g. 0.0075)",
+        )?;
         check(
             (0.0..1.0).contains(&self.policy_average),
             "--policy-average must be in [0, 1): 0 is off, 0.95 averages over about 20 batch updates",

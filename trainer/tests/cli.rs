@@ -79,6 +79,9 @@ fn bad_arguments_are_rejected_with_a_reason() {
     let out = trainer(&["train", "--task", "kitting", "--explore-occupied", "1.5", "--runs-dir", "unused"]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("--explore-occupied must be in [0, 1]"), "{}", stderr(&out));
+    let out = trainer(&["train", "--task", "kitting", "--demo-margin-radius=-1", "--runs-dir", "unused"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--demo-margin-radius must be 0 or more"), "{}", stderr(&out));
     assert!(trainer(&["--help"]).status.success());
 }
 
@@ -288,8 +291,8 @@ fn a_resumed_run_ends_exactly_as_the_uninterrupted_one() {
         "train", "--task", "kitting", "--variant", "dqrm", "--demos", "2", "--base", "4", "--batch-size", "8",
         "--batch-steps", "12", "--eval-every", "3", "--eval-episodes", "1", "--checkpoint-every", "1",
         "--explore-buffer", "20", "--target-update-every", "5", "--counterfactual",
-        "--policy-average", "0.8", "--demo-margin", "0.05", "--double-q", "--explore-occupied", "0.5",
-        "--runs-dir", runs.to_str().expect("utf-8"),
+        "--policy-average", "0.8", "--demo-margin", "0.05", "--demo-margin-radius", "0.02", "--double-q",
+        "--explore-occupied", "0.5", "--runs-dir", runs.to_str().expect("utf-8"),
     ];
     let out = trainer(&args);
     assert!(out.status.success(), "{}", stderr(&out));

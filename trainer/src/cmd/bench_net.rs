@@ -32,8 +32,15 @@ pub fn run(config: &FcnConfig, res: Resolution, batch: usize, reps: usize, devic
         demos: batch / 2,
         shape: [channels, h, w],
     };
-    let step =
-        StepConfig { gamma: 0.7, lr: 1e-5, huber_delta: 1.0, mask_invalid: false, demo_margin: 0.0, double_q: false };
+    let step = StepConfig {
+        gamma: 0.7,
+        lr: 1e-5,
+        huber_delta: 1.0,
+        mask_invalid: false,
+        demo_margin: 0.0,
+        demo_margin_radius_px: 0.0,
+        double_q: false,
+    };
     let mut times = vec![];
     for i in 0..reps + 2 {
         let t0 = Instant::now();

@@ -22,8 +22,10 @@ pub const CONFIG_FORMAT: &str = "dqrm-run-config";
 /// trainer of version 4 refuses a version 5 file with the version message
 /// instead of an unknown field. Version 6 added `double_q` (off: what
 /// every earlier run did); version 7 `explore_occupied` (0: the same) and
-/// `buffer_demos` (none: every demonstration in the buffer, the same).
-pub const CONFIG_VERSION: u32 = 7;
+/// `buffer_demos` (none: every demonstration in the buffer, the same);
+/// version 8 `demo_margin_radius` (0: the demonstrated pixel alone, the
+/// same).
+pub const CONFIG_VERSION: u32 = 8;
 
 /// Fields whose command-line default is not what a trainer of an earlier
 /// version did when a file lacks them: (field, the version whose default
@@ -109,7 +111,7 @@ mod tests {
         config.seed = 7;
         config.skips = Some(false);
         let text = to_json(&config);
-        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 7"));
+        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 8"));
         assert_eq!(from_json(&text).expect("today's file"), config);
         // Version 1, before `skips` existed.
         let v1 = r#"{"task": "stack", "variant": "dqn_rs", "seed": 3, "lr": 0.001}"#;
@@ -141,13 +143,17 @@ mod tests {
         let v6 = r#"{"format": "dqrm-run-config", "version": 6, "task": "kitting", "double_q": true}"#;
         let read = from_json(v6).expect("a version 6 file");
         assert_eq!((read.double_q, read.explore_occupied, read.buffer_demos), (true, 0.0, None));
+        // Version 8's from a version 7 file: the demonstrated pixel alone exempt.
+        let v7 = r#"{"format": "dqrm-run-config", "version": 7, "task": "kitting", "demo_margin": 0.05}"#;
+        let read = from_json(v7).expect("a version 7 file");
+        assert_eq!((read.demo_margin, read.demo_margin_radius), (0.05, 0.0));
     }
 
     #[test]
     fn foreign_newer_or_unknown_configs_are_clear_errors() {
         let err = |text: &str| format!("{:#}", from_json(text).expect_err("refused"));
         assert!(err(r#"{"format":"other","task":"stack"}"#).contains("is not \"dqrm-run-config\""));
-        assert!(err(r#"{"version":8,"task":"stack"}"#).contains("newer than this trainer"));
+        assert!(err(r#"{"version":9,"task":"stack"}"#).contains("newer than this trainer"));
         assert!(err(r#"{"task":"stack","warp_drive":true}"#).contains("warp_drive"));
         assert!(err(r#"{"seed":1}"#).contains("no task"));
     }

@@ -127,6 +127,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
         huber_delta: config.huber_delta,
         mask_invalid: config.mask_invalid,
         demo_margin: config.demo_margin,
+        demo_margin_radius_px: config.demo_margin_radius / config.resolution().pixel_size(),
         double_q: config.double_q,
     };
     let mut env = Env::new(env_config, explore_seed(0));

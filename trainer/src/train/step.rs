@@ -61,6 +61,8 @@ pub struct StepConfig {
     pub mask_invalid: bool,
     /// `TrainConfig::demo_margin`: 0 adds no margin loss.
     pub demo_margin: f32,
+    /// `TrainConfig::demo_margin_radius` in pixels of the heatmap.
+    pub demo_margin_radius_px: f32,
     /// `TrainConfig::double_q`: with a target network, the next state's
     /// pixel is the online network's argmax, its value the target's.
     pub double_q: bool,
@@ -186,7 +188,8 @@ fn update(
                 TensorData::new(demo_rows.iter().map(|&k| k as i64).collect::<Vec<_>>(), [demo_rows.len()]),
                 &device,
             );
-            margin_parts.push(margin_loss(q_map.clone().select(0, rows), &demo_pixels, config.demo_margin));
+            let exempt = Exempt { width: batch.shape[2], radius_px: config.demo_margin_radius_px };
+            margin_parts.push(margin_loss(q_map.clone().select(0, rows), &demo_pixels, config.demo_margin, exempt));
         }
         q_parts.push(chosen_q(q_map, &pixels));
         y.extend(idx.iter().map(|&i| targets[i]));
@@ -215,14 +218,46 @@ pub fn chosen_q(q_map: Tensor<2>, pixels: &[usize]) -> Tensor<1> {
     q_map.gather(1, idx).reshape([pixels.len()])
 }
 
+/// The pixels the margin loss leaves out around a demonstrated one: those
+/// whose centre is within `radius_px` of its centre, on heatmap rows of
+/// `width` ([`TrainConfig::demo_margin_radius`]).
+///
+/// [`TrainConfig::demo_margin_radius`]: crate::config::TrainConfig::demo_margin_radius
+#[derive(Clone, Copy, Debug)]
+pub struct Exempt {
+    pub width: usize,
+    pub radius_px: f32,
+}
+
+impl Exempt {
+    /// The pixels of a `len`-pixel heatmap other than `p` within the radius.
+    fn around(self, p: usize, len: usize) -> impl Iterator<Item = usize> {
+        let (w, r) = (self.width as i64, self.radius_px.max(0.0));
+        let (u, v, reach) = ((p as i64) % w, (p as i64) / w, r.floor() as i64);
+        let h = len as i64 / w;
+        (-reach..=reach).flat_map(move |dv| (-reach..=reach).map(move |du| (du, dv))).filter_map(move |(du, dv)| {
+            let (x, y) = (u + du, v + dv);
+            let inside = (du, dv) != (0, 0) && (0..w).contains(&x) && (0..h).contains(&y);
+            (inside && ((du * du + dv * dv) as f32) <= r * r).then_some((y * w + x) as usize)
+        })
+    }
+}
+
+/// Added to an exempt pixel's Q so that it never wins the margin loss's max.
+const NEVER_MAX: f32 = -1e9;
+
 /// DQfD's large-margin loss of demonstrations, per row of `q_map` (`[n,
 /// H·W]`, one heatmap each): `max_j (Q_j + margin·[j ≠ a]) − Q_a`, with `a`
-/// the demonstrated pixel. 0 once `a` beats every other pixel by `margin`.
-pub fn margin_loss(q_map: Tensor<2>, pixels: &[usize], margin: f32) -> Tensor<1> {
+/// the demonstrated pixel and `j` over the pixels not `exempt` around it.
+/// 0 once `a` beats every such pixel by `margin`.
+pub fn margin_loss(q_map: Tensor<2>, pixels: &[usize], margin: f32, exempt: Exempt) -> Tensor<1> {
     let [n, hw] = q_map.dims();
     let mut margins = vec![margin; n * hw];
     for (row, &p) in pixels.iter().enumerate() {
         margins[row * hw + p] = 0.0;
+        for j in exempt.around(p, hw) {
+            margins[row * hw + j] = NEVER_MAX;
+        }
     }
     let margins = Tensor::<2>::from_data(TensorData::new(margins, [n, hw]), &q_map.device());
     let best = (q_map.clone() + margins).max_dim(1).reshape([n]);
@@ -282,7 +317,8 @@ mod tests {
         let rows = [[0.0f32, 0.3, -0.2, 0.1], [0.5, 0.0, 0.1, 0.2]];
         let q_map = Tensor::<2>::from_data(TensorData::new(rows.concat(), [2, 4]), &device).require_grad();
         let (pixels, margin) = ([1, 0], 0.25);
-        let got = margin_loss(q_map.clone(), &pixels, margin).into_data().try_into_vec::<f32>().expect("f32");
+        let none = Exempt { width: 4, radius_px: 0.0 };
+        let got = margin_loss(q_map.clone(), &pixels, margin, none).into_data().try_into_vec::<f32>().expect("f32");
         // Written out: max_j (Q_j + margin·[j ≠ a]) − Q_a.
         for (row, (&a, got)) in rows.iter().zip(pixels.iter().zip(&got)) {
             let best = (0..4).map(|j| row[j] + if j == a { 0.0 } else { margin }).fold(f32::NEG_INFINITY, f32::max);
@@ -290,11 +326,54 @@ mod tests {
         }
         // Row 1's demonstration (0.5) beats the others by 0.3 > 0.25: nothing to learn there.
         assert!(got[1].abs() < 1e-6);
-        let grads = margin_loss(q_map.clone(), &pixels, margin).sum().backward();
+        let grads = margin_loss(q_map.clone(), &pixels, margin, none).sum().backward();
         let g = q_map.grad(&grads).expect("grad").into_data().try_into_vec::<f32>().expect("f32");
         // Row 0: the demonstrated pixel up, the best rival (0.1 + 0.25 at column 3 ≥ 0.3 + 0) down.
         assert_eq!(&g[..4], &[0.0, -1.0, 0.0, 1.0]);
         assert!(g[4..].iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn the_margin_leaves_out_the_pixels_within_the_radius_and_below_one_pixel_nothing() {
+        let device = Device::flex().autodiff();
+        // One 5 × 4 heatmap, the demonstration at (u 2, v 1): Q rises with
+        // the distance from it, so the nearest pixels would be its rivals.
+        let (w, h, a) = (5usize, 4usize, 7usize);
+        let q: Vec<f32> =
+            (0..w * h).map(|j| 0.01 * ((j % w) as f32 - 2.0).abs() + 0.02 * ((j / w) as f32 - 1.0).abs()).collect();
+        let q_map = || Tensor::<2>::from_data(TensorData::new(q.clone(), [1, w * h]), &device);
+        let loss = |radius_px: f32| {
+            let exempt = Exempt { width: w, radius_px };
+            margin_loss(q_map(), &[a], 0.25, exempt).into_data().try_into_vec::<f32>().expect("f32")[0]
+        };
+        // Written out: the max over the pixels farther than the radius (or the demonstration itself).
+        let reference = |radius: f32| {
+            let far = |j: usize| {
+                let (du, dv) = ((j % w) as f32 - 2.0, (j / w) as f32 - 1.0);
+                du * du + dv * dv > radius * radius
+            };
+            let best = (0..w * h).filter(|&j| far(j)).map(|j| q[j] + 0.25).fold(q[a], f32::max);
+            best - q[a]
+        };
+        for radius in [0.0, 0.96, 1.0, 1.5, 2.2, 10.0] {
+            assert!(
+                (loss(radius) - reference(radius)).abs() < 1e-6,
+                "radius {radius}: {} vs {}",
+                loss(radius),
+                reference(radius)
+            );
+        }
+        // Below one pixel the loss is the unexempted one, bit for bit.
+        assert_eq!(loss(0.96).to_bits(), loss(0.0).to_bits());
+        // A radius over the whole map leaves nothing to beat.
+        assert_eq!(loss(10.0), 0.0);
+        // The exempt pixels get no gradient; the best one outside gets it all.
+        let x = q_map().require_grad();
+        let grads = margin_loss(x.clone(), &[a], 0.25, Exempt { width: w, radius_px: 1.5 }).sum().backward();
+        let g = x.grad(&grads).expect("grad").into_data().try_into_vec::<f32>().expect("f32");
+        let nonzero: Vec<usize> = (0..w * h).filter(|&j| g[j] != 0.0).collect();
+        assert_eq!(nonzero.len(), 2, "{g:?}");
+        assert_eq!(g[a], -1.0);
     }
 
     /// A network whose heatmaps are not all zero (a fresh one's are, by
@@ -310,6 +389,7 @@ mod tests {
             huber_delta: 1.0,
             mask_invalid: false,
             demo_margin: 0.0,
+            demo_margin_radius_px: 0.0,
             double_q: false,
         };
         let pixels = batch.shape[1] * batch.shape[2];
