@@ -80,6 +80,13 @@ pub struct TrainConfig {
     #[arg(long)]
     #[serde(default)]
     pub stride: Option<usize>,
+    /// Units of the networks' first layer (default: the base width). At
+    /// stride 4 that layer embeds each 4×4 patch of every channel, the RM
+    /// one-hot included; with the CPU preset's 8, a kitting run at 320×160
+    /// had all 8 dead in two of its RM states (`trainer dormant`).
+    #[arg(long)]
+    #[serde(default)]
+    pub stem: Option<usize>,
     /// Camera and network resolution (default: the preset's).
     #[arg(long)]
     pub resolution: Option<Resolution>,
@@ -264,7 +271,8 @@ impl TrainConfig {
 
     /// The network of each heatmap for `in_channels` inputs.
     pub fn fcn(&self, in_channels: usize) -> dqrm_shared::net::FcnConfig {
-        self.preset.fcn(in_channels, self.resolution()).overridden(self.base, self.blocks, self.skips, self.stride)
+        let fcn = self.preset.fcn(in_channels, self.resolution());
+        fcn.overridden(self.base, self.blocks, self.skips, self.stride).with_stem(self.stem)
     }
 
     /// The paper gives DQN the held-block channel in kitting only.
@@ -293,6 +301,7 @@ impl TrainConfig {
         )?;
         check(self.lr > 0.0 && self.lr.is_finite(), "--lr must be positive")?;
         check(self.batch_size >= 2, "--batch-size must be at least 2")?;
+        check(self.stem != Some(0), "--stem must be at least 1 (units of the first layer)")?;
         check(self.train_every >= 1, "--train-every must be at least 1")?;
         check(self.demo_buffer >= 1 && self.explore_buffer >= 1, "buffer capacities must be at least 1")?;
         check(self.eval_every >= 1 && self.eval_episodes >= 1, "--eval-every and --eval-episodes must be at least 1")?;

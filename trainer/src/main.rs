@@ -46,6 +46,9 @@ enum Command {
     Heatmap(cmd::heatmap::Args),
     /// The paper's figures from checkpoints (`figure heatmaps`).
     Figure(cmd::figure::Args),
+    /// Dead and dormant units of a checkpoint's networks, state by state of
+    /// an oracle episode (ReDo's measure).
+    Dormant(cmd::dormant::Args),
     /// Train the abstract-state classifier (a learned labelling function)
     /// and report its accuracy on held-out seeds.
     Classify(cmd::classify::Args),
@@ -81,6 +84,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Reeval(args) => cmd::reeval::run(args),
         Command::Heatmap(args) => cmd::heatmap::run(args),
         Command::Figure(args) => cmd::figure::run(args),
+        Command::Dormant(args) => cmd::dormant::run(args),
         Command::Classify(args) => cmd::classify::run(args),
         Command::Rm(args) => cmd::rm::run(args),
         Command::Bench(args) => cmd::bench::run(args),

@@ -40,6 +40,14 @@ pub struct FcnConfig {
     /// presets see the paper's 320×160 camera (docs/RESULTS.md).
     #[serde(default = "one")]
     pub stride: usize,
+    /// Units of the first layer (default: `base`). At stride `s` that
+    /// layer embeds a whole `s × s` patch of every input channel, the RM
+    /// one-hot included; with 8 units, all 8 were measured dead in some RM
+    /// states of a kitting run at 320×160 (`trainer dormant`,
+    /// docs/RESULTS.md), and a dead first layer draws the same heatmap
+    /// whatever the camera sees.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stem: Option<usize>,
 }
 
 fn default_base() -> usize {
@@ -54,7 +62,7 @@ impl FcnConfig {
     /// `in_channels` inputs, every other field at its default (base 16,
     /// 1 block, no skips, stride 1).
     pub fn new(in_channels: usize) -> Self {
-        Self { in_channels, base: default_base(), blocks: 1, skips: false, stride: 1 }
+        Self { in_channels, base: default_base(), blocks: 1, skips: false, stride: 1, stem: None }
     }
 
     pub fn with_base(self, base: usize) -> Self {
@@ -71,6 +79,15 @@ impl FcnConfig {
 
     pub fn with_stride(self, stride: usize) -> Self {
         Self { stride, ..self }
+    }
+
+    pub fn with_stem(self, stem: Option<usize>) -> Self {
+        Self { stem, ..self }
+    }
+
+    /// Units of the first layer.
+    pub fn stem_width(&self) -> usize {
+        self.stem.unwrap_or(self.base)
     }
 
     /// This config with each given setting in place of its own (a command
@@ -131,15 +148,38 @@ impl Block {
 
     /// `x`: `[batch, cin, h, w]` (`layout` NCHW) or `[batch, h, w, cin]`
     /// (NHWC).
-    fn forward(&self, x: Tensor<4>, layout: ChannelOrder) -> Tensor<4> {
+    /// `observe` sees the output of each ReLU: `c1`, `c2` and, with
+    /// `relu_out`, `out`.
+    fn forward(
+        &self,
+        x: Tensor<4>,
+        layout: ChannelOrder,
+        observe: &mut dyn FnMut(&'static str, &Tensor<4>),
+    ) -> Tensor<4> {
         let y = layout.conv(&self.c1, x.clone(), None, true);
+        observe("c1", &y);
         let y = layout.conv(&self.c2, y, None, true);
+        observe("c2", &y);
         let skip = match &self.shortcut {
             Some(conv) => layout.conv(conv, x, None, false),
             None => x,
         };
-        layout.conv(&self.c3, y, Some(skip), self.relu_out)
+        let y = layout.conv(&self.c3, y, Some(skip), self.relu_out);
+        if self.relu_out {
+            observe("out", &y);
+        }
+        y
     }
+}
+
+/// A ReLU layer of the network: its stage (`stem`, `encoder`,
+/// `bottleneck`, `up1`, `up2`, `head`), the block in the stage, and the
+/// layer in the block (`c1`, `c2`, or the block's `out`put).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LayerId {
+    pub stage: &'static str,
+    pub block: usize,
+    pub layer: &'static str,
 }
 
 /// Where the channels are. The network computes the same function either
@@ -305,11 +345,12 @@ impl FcnConfig {
     pub fn init(&self, device: &Device) -> Fcn {
         let (c, n, s) = (self.base, self.blocks, self.stride);
         assert!(matches!(s, 1 | 2 | 4), "stride {s}: the network takes 1, 2 or 4");
+        let w = self.stem_width();
         let stem = match s {
-            1 => conv(self.in_channels, c, 3, 1, RELU_GAIN, device),
-            _ => conv(self.in_channels * s * s, c, 1, 1, RELU_GAIN, device),
+            1 => conv(self.in_channels, w, 3, 1, RELU_GAIN, device),
+            _ => conv(self.in_channels * s * s, w, 1, 1, RELU_GAIN, device),
         };
-        let mut encoder = stage(c, c, 1, n, None, true, device);
+        let mut encoder = stage(w, c, 1, n, None, true, device);
         encoder.extend(stage(c, 2 * c, 2, n, None, true, device));
         encoder.extend(stage(2 * c, 4 * c, 2, n, None, true, device));
         encoder.extend(stage(4 * c, 8 * c, 2, n, None, true, device));
@@ -345,9 +386,10 @@ impl FcnConfig {
             block(cin, mid, cout, p, true) + (n - 1) * block(cout, mid, cout, p, false)
         };
         let head_mid = self.head_mid() as u64;
-        let stem = if st == 1 { 9 * i * c } else { st * st * i * c };
+        let w = self.stem_width() as u64;
+        let stem = if st == 1 { 9 * i * w } else { st * st * i * w };
         px(1) * stem
-            + stage(c, c, px(1), c)
+            + stage(w, c, px(1), c)
             + stage(c, 2 * c, px(2), 2 * c)
             + stage(2 * c, 4 * c, px(4), 4 * c)
             + stage(4 * c, 8 * c, px(8), 8 * c)
@@ -394,26 +436,41 @@ impl Fcn {
     /// [`Self::forward_in`] of an input already [`ChannelOrder::prepare`]d
     /// (two networks of the same stride share one preparation).
     pub(super) fn forward_prepared(&self, x: Tensor<4>, layout: ChannelOrder) -> Tensor<3> {
+        self.forward_observed(x, layout, &mut |_, _| {})
+    }
+
+    /// [`Self::forward_prepared`], showing `observe` the output of every
+    /// ReLU layer, in order ([`super::activity`]).
+    pub(super) fn forward_observed(
+        &self,
+        x: Tensor<4>,
+        layout: ChannelOrder,
+        observe: &mut dyn FnMut(LayerId, &Tensor<4>),
+    ) -> Tensor<3> {
         let mut x = layout.conv(&self.stem, x, None, true);
+        observe(LayerId { stage: "stem", block: 0, layer: "out" }, &x);
+        let mut block = |stage: &'static str, i: usize, b: &Block, x: Tensor<4>| {
+            b.forward(x, layout, &mut |layer, y| observe(LayerId { stage, block: i, layer }, y))
+        };
         // The encoder's output at full, 1/2 and 1/4 resolution, for the skips.
         let n = self.encoder.len() / 4;
         let mut skips = vec![];
         for (i, b) in self.encoder.iter().enumerate() {
-            x = b.forward(x, layout);
+            x = block("encoder", i, b, x);
             if self.skips && (i + 1) % n == 0 && i + 1 < self.encoder.len() {
                 skips.push(x.clone());
             }
         }
-        for b in &self.bottleneck {
-            x = b.forward(x, layout);
+        for (i, b) in self.bottleneck.iter().enumerate() {
+            x = block("bottleneck", i, b, x);
         }
-        for stage in [&self.up1, &self.up2, &self.head] {
+        for (name, stage) in [("up1", &self.up1), ("up2", &self.up2), ("head", &self.head)] {
             x = layout.upsample2(x);
             if let Some(skip) = skips.pop() {
                 x = x + skip;
             }
-            for b in stage {
-                x = b.forward(x, layout);
+            for (i, b) in stage.iter().enumerate() {
+                x = block(name, i, b, x);
             }
         }
         // One output channel: both layouts flatten to `[batch, H, W]`.

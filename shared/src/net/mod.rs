@@ -2,6 +2,7 @@
 //! actions, and the checkpoint format. The browser loads the same
 //! definitions and weights.
 
+pub mod activity;
 pub mod checkpoint;
 pub mod classifier;
 pub mod fcn;
@@ -229,6 +230,25 @@ mod tests {
         // wider stem and head, 213.6 MMACs per image become 22.8.
         let at = |s| NetPreset::Cpu.fcn(6, Resolution::PAPER).with_stride(s).macs(160, 320);
         assert_eq!([at(1), at(4)], [213_606_400, 22_835_200]);
+    }
+
+    #[test]
+    fn a_wider_stem_widens_the_first_layer_and_what_reads_it_only() {
+        let device = Device::flex();
+        let base = NetPreset::Cpu.fcn(6, Resolution::PAPER);
+        assert_eq!(base.clone().with_stem(Some(base.base)).macs(160, 320), base.macs(160, 320));
+        // 32 units at the 80×40 grid: the stem's 16·6 inputs each and the
+        // first block's 1×1 convolution and projection reading them.
+        let wide = base.clone().with_stem(Some(32));
+        let grown = 80 * 40 * (16 * 6 * 24 + 24 * 8 + 24 * 8);
+        assert_eq!(wide.macs(160, 320), base.macs(160, 320) + grown);
+        let net = PickPlaceNet::new(&wide, &device);
+        let (pick, _) = net.forward(Tensor::<4>::zeros([2, 6, 160, 320], &device));
+        assert_eq!(pick.dims(), [2, 160, 320]);
+        // A config without the field (every checkpoint before it) reads as the base width.
+        let old: FcnConfig = serde_json::from_str(r#"{"in_channels": 6, "base": 8, "stride": 4}"#).expect("config");
+        assert_eq!((old.stem, old.stem_width()), (None, 8));
+        assert!(!serde_json::to_string(&old).expect("json").contains("stem"), "written as before");
     }
 
     #[test]

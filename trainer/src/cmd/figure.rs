@@ -6,9 +6,10 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
+use dqrm_shared::camera::Resolution;
 use dqrm_shared::env::{Env, EnvConfig};
 use dqrm_shared::seeds::test_seed;
-use dqrm_shared::task::OracleOrder;
+use dqrm_shared::task::{OracleOrder, TaskKind};
 
 use crate::image::{encode_rgb, grid, heat_rgb, range};
 use crate::rundir::CheckpointDir;
@@ -51,6 +52,22 @@ pub fn run(args: Args) -> Result<()> {
     }
 }
 
+/// Calls `visit` at every state of the oracle's episode on test seed
+/// `seed` (index), from the first to the last before the goal.
+pub fn oracle_episode(task: TaskKind, res: Resolution, seed: u64, mut visit: impl FnMut(&Env)) -> Result<()> {
+    let test = test_seed(seed);
+    let mut env = Env::new(EnvConfig::paper(task).with_resolution(res), test);
+    let mut oracle = (task.spec().oracle)(OracleOrder::Fixed, test);
+    while !env.is_done() {
+        visit(&env);
+        env.step(oracle.act(&env))?;
+    }
+    if !env.is_goal() {
+        bail!("the oracle did not solve test seed {seed}; choose another --seed");
+    }
+    Ok(())
+}
+
 fn heatmaps(args: HeatmapArgs) -> Result<()> {
     let mut agents = vec![];
     for path in &args.checkpoints {
@@ -67,17 +84,14 @@ fn heatmaps(args: HeatmapArgs) -> Result<()> {
             );
         }
     }
-    let seed = test_seed(args.seed);
-    let mut env = Env::new(EnvConfig::paper(task).with_resolution(res), seed);
-    let mut oracle = (task.spec().oracle)(OracleOrder::Fixed, seed);
     let mut rows = vec![];
-    while !env.is_done() {
+    oracle_episode(task, res, args.seed, |env| {
         let mut row = vec![env.frame().rgb.clone()];
         let mut line = format!("state {}:", rows.len());
         for (agent, path) in agents.iter().zip(&args.checkpoints) {
-            let h = agent.heatmaps(&env);
+            let h = agent.heatmaps(env);
             let ((pl, ph), (ql, qh)) = (range(&h.pick), range(&h.place));
-            let (best, q) = agent.spec.greedy(&h, &env);
+            let (best, q) = agent.spec.greedy(&h, env);
             line += &format!(
                 " {} greedy {best:?} (Q {q:.3}), pick [{pl:.3}, {ph:.3}], place [{ql:.3}, {qh:.3}];",
                 path.display()
@@ -86,11 +100,7 @@ fn heatmaps(args: HeatmapArgs) -> Result<()> {
         }
         println!("{line}");
         rows.push(row);
-        env.step(oracle.act(&env))?;
-    }
-    if !env.is_goal() {
-        bail!("the oracle did not solve test seed {}; choose another --seed", args.seed);
-    }
+    })?;
     let (w, h, img) = grid(&rows, (res.width as usize, res.height as usize), 4, args.scale);
     crate::files::write_atomic(&args.out, &encode_rgb(w, h, &img)?)?;
     eprintln!(

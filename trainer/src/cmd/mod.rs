@@ -5,6 +5,7 @@ pub mod bench_net;
 pub mod classify;
 pub mod compare;
 pub mod demos;
+pub mod dormant;
 pub mod figure;
 pub mod heatmap;
 pub mod index;

@@ -24,7 +24,7 @@ pub const CONFIG_FORMAT: &str = "dqrm-run-config";
 /// every earlier run did); version 7 `explore_occupied` (0: the same) and
 /// `buffer_demos` (none: every demonstration in the buffer, the same);
 /// version 8 `demo_margin_radius` (0: the demonstrated pixel alone, the
-/// same).
+/// same) and `stem` (none: the base width, the same).
 pub const CONFIG_VERSION: u32 = 8;
 
 /// Fields whose command-line default is not what a trainer of an earlier
@@ -146,7 +146,7 @@ mod tests {
         // Version 8's from a version 7 file: the demonstrated pixel alone exempt.
         let v7 = r#"{"format": "dqrm-run-config", "version": 7, "task": "kitting", "demo_margin": 0.05}"#;
         let read = from_json(v7).expect("a version 7 file");
-        assert_eq!((read.demo_margin, read.demo_margin_radius), (0.05, 0.0));
+        assert_eq!((read.demo_margin, read.demo_margin_radius, read.stem), (0.05, 0.0, None));
     }
 
     #[test]
