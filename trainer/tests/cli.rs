@@ -67,24 +67,28 @@ fn malformed_demo_file_is_a_clear_error() {
 
 #[test]
 fn bad_arguments_are_rejected_with_a_reason() {
+    let runs_dir = tmp_dir("refused").join("runs");
+    let runs = runs_dir.to_str().expect("utf-8");
     let out = trainer(&["demos", "--task", "juggling", "--out", "x.jsonl"]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("known tasks: stack, kitting"), "{}", stderr(&out));
     let out = trainer(&["render", "--task", "stack", "--res", "100x80", "--out", "x.png"]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("not 2:1"), "{}", stderr(&out));
-    let out = trainer(&["train", "--task", "stack", "--double-q", "--runs-dir", "unused"]);
+    let out = trainer(&["train", "--task", "stack", "--double-q", "--runs-dir", runs]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("add --target-update-every"), "{}", stderr(&out));
-    let out = trainer(&["train", "--task", "kitting", "--explore-occupied", "1.5", "--runs-dir", "unused"]);
+    let out = trainer(&["train", "--task", "kitting", "--explore-occupied", "1.5", "--runs-dir", runs]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("--explore-occupied must be in [0, 1]"), "{}", stderr(&out));
-    let out = trainer(&["train", "--task", "kitting", "--demo-margin-radius=-1", "--runs-dir", "unused"]);
+    let out = trainer(&["train", "--task", "kitting", "--demo-margin-radius=-1", "--runs-dir", runs]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("--demo-margin-radius must be 0 or more"), "{}", stderr(&out));
-    let out = trainer(&["train", "--task", "kitting", "--stem", "0", "--runs-dir", "unused"]);
+    let out = trainer(&["train", "--task", "kitting", "--stem", "0", "--runs-dir", runs]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("--stem must be at least 1"), "{}", stderr(&out));
+    // None of the refused runs left a folder behind.
+    assert!(!runs_dir.exists(), "refused settings created {}", runs_dir.display());
     assert!(trainer(&["--help"]).status.success());
 }
 

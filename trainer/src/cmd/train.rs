@@ -41,6 +41,8 @@ pub fn run(args: Args) -> Result<()> {
             // Folders become their files, so the run's config names exactly
             // the demonstrations it was trained on.
             config.demos_from = crate::files::episode_files(&config.demos_from)?;
+            // Refused settings leave no run folder behind.
+            config.validate().map_err(anyhow::Error::msg)?;
             let run = RunDir::create(&args.runs_dir, &config)?;
             (config, run, false)
         }
