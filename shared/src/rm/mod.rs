@@ -35,6 +35,16 @@ pub enum RmState {
     Unseen,
 }
 
+impl RmState {
+    /// The node of the planning graph, `None` for an unseen state.
+    pub fn index(self) -> Option<u32> {
+        match self {
+            Self::Known(i) => Some(i),
+            Self::Unseen => None,
+        }
+    }
+}
+
 /// One state of the machine, with everything derived from the graph.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StateInfo {

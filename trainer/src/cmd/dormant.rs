@@ -10,11 +10,11 @@ use anyhow::Result;
 use burn::prelude::*;
 use dqrm_shared::net::activity::{activity, LayerActivity};
 use dqrm_shared::net::fcn::Fcn;
-use dqrm_shared::rm::RmState;
 
 use super::figure::oracle_episode;
 use crate::rundir::CheckpointDir;
 use crate::train::agent::Agent;
+use crate::train::step::input_tensor;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -61,7 +61,7 @@ pub fn run(args: Args) -> Result<()> {
     let checkpoint = CheckpointDir::resolve(&args.checkpoint)?;
     let agent = Agent::load(&checkpoint, Device::flex())?;
     let (task, res) = (agent.spec.task, agent.spec.input.resolution);
-    let shape = [1, agent.spec.input.channels(), res.height as usize, res.width as usize];
+    let shape = [agent.spec.input.channels(), res.height as usize, res.width as usize];
     println!("{}: {task} at {res}, test seed {}, τ = {}", checkpoint.dir.display(), args.seed, args.tau);
     println!("| state | RM state | held | pick: first layer dead | pick: dead | pick: dormant | place: first layer dead | place: dead | place: dormant |");
     println!("|---|---|---|---|---|---|---|---|---|");
@@ -69,12 +69,9 @@ pub fn run(args: Args) -> Result<()> {
     oracle_episode(task, res, args.seed, |env| {
         let u = agent.rm_state(env);
         let input = agent.spec.input(&env.frame().rgb, env.held_colour(), u);
-        let x = Tensor::<4>::from_data(TensorData::new(input, shape), &agent.device);
+        let x = input_tensor(input, 1, shape, &agent.device);
         let count = |fcn: &Fcn| Count::of(&activity(fcn, x.clone()), args.tau);
-        let rm = match u {
-            RmState::Known(i) => i.to_string(),
-            RmState::Unseen => "unseen".to_string(),
-        };
+        let rm = u.index().map_or("unseen".to_string(), |i| i.to_string());
         let held = env.held_colour().map_or("-".to_string(), |c| format!("{c:?}"));
         println!(
             "| {state} | {rm} | {held} | {} | {} |",

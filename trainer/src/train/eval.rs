@@ -39,10 +39,7 @@ pub fn evaluate(agent: &Agent, config: EnvConfig, seeds: Range<u64>, checkpoint:
             let next = agent.rm_state(&env);
             let reward = agent.spec.reward(u, next);
             total_return += f64::from(reward);
-            let rm_state = match u {
-                dqrm_shared::rm::RmState::Known(i) => Some(i),
-                dqrm_shared::rm::RmState::Unseen => None,
-            };
+            let rm_state = u.index();
             let record =
                 EpisodeStep { q_value: Some(q), reward: Some(reward), rm_state, ..EpisodeStep::of(action, step) };
             episode.push(&env, record);
