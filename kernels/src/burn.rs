@@ -12,32 +12,32 @@ use burn::backend::{backend_extension, Backend, Dispatch, DispatchDevice, Flex};
 use burn::nn::conv::Conv2d;
 use burn::prelude::*;
 
-use crate::{ConvShape, Epilogue};
+use crate::{Activation, ConvShape, Epilogue};
 
 /// The extension: channels-last convolution (weights in burn's `[cout, cin,
 /// k, k]`) and bilinear ×2 upsampling.
 #[backend_extension(Flex, Autodiff: cfg(feature = "train"))]
 pub trait NhwcBackend: Backend {
     /// `x`: `[batch, h, w, cin]`, `weight`: `[cout, cin, k, k]`, `bias`:
-    /// `[cout]` → `[batch, oh, ow, cout]`; padding `k / 2`; then a ReLU if
-    /// `relu`.
+    /// `[cout]` → `[batch, oh, ow, cout]`; padding `k / 2`; then the
+    /// `activation`.
     fn conv_nhwc(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         stride: usize,
-        relu: bool,
+        activation: Activation,
     ) -> FloatTensor<Self>;
 
     /// [`Self::conv_nhwc`] with `residual` (the output's shape) added
-    /// before the ReLU: a residual block's last convolution.
+    /// before the activation: a residual block's last convolution.
     fn conv_add_nhwc(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         residual: FloatTensor<Self>,
         stride: usize,
-        relu: bool,
+        activation: Activation,
     ) -> FloatTensor<Self>;
 
     /// `[batch, h, w, c]` → `[batch, 2h, 2w, c]`, half-pixel centres.
@@ -52,9 +52,9 @@ pub fn runs_on(device: &Device) -> bool {
 }
 
 /// `conv` applied to a channels-last `x` (`[batch, h, w, cin]`), plus
-/// `residual` if given, then a ReLU if `relu`; the weights stay in `conv`
+/// `residual` if given, then the `activation`; the weights stay in `conv`
 /// (`[cout, cin, k, k]`), so checkpoints are the same on every path.
-pub fn conv(conv: &Conv2d, x: Tensor<4>, residual: Option<Tensor<4>>, relu: bool) -> Tensor<4> {
+pub fn conv(conv: &Conv2d, x: Tensor<4>, residual: Option<Tensor<4>>, activation: Activation) -> Tensor<4> {
     let weight = conv.weight.val().into_dispatch();
     let bias = match &conv.bias {
         Some(b) => b.val(),
@@ -63,8 +63,8 @@ pub fn conv(conv: &Conv2d, x: Tensor<4>, residual: Option<Tensor<4>>, relu: bool
     .into_dispatch();
     let (x, stride) = (x.into_dispatch(), conv.stride[0]);
     Tensor::from_dispatch(match residual {
-        Some(r) => <Dispatch as NhwcBackend>::conv_add_nhwc(x, weight, bias, r.into_dispatch(), stride, relu),
-        None => <Dispatch as NhwcBackend>::conv_nhwc(x, weight, bias, stride, relu),
+        Some(r) => <Dispatch as NhwcBackend>::conv_add_nhwc(x, weight, bias, r.into_dispatch(), stride, activation),
+        None => <Dispatch as NhwcBackend>::conv_nhwc(x, weight, bias, stride, activation),
     })
 }
 
@@ -108,18 +108,24 @@ fn flex_conv(
     bias: &FlexTensor,
     residual: Option<&FlexTensor>,
     stride: usize,
-    relu: bool,
+    activation: Activation,
 ) -> FlexTensor {
     let s = conv_shape(x, weight, stride);
     let (oh, ow) = s.out_hw();
     let residual = residual.map(values);
-    let epilogue = Epilogue { residual: residual.as_deref(), relu };
+    let epilogue = Epilogue { residual: residual.as_deref(), activation };
     tensor(crate::conv2d(&values(x), &values(weight), &values(bias), s, epilogue), [s.batch, oh, ow, s.cout])
 }
 
 impl NhwcBackend for Flex {
-    fn conv_nhwc(x: FlexTensor, weight: FlexTensor, bias: FlexTensor, stride: usize, relu: bool) -> FlexTensor {
-        flex_conv(&x, &weight, &bias, None, stride, relu)
+    fn conv_nhwc(
+        x: FlexTensor,
+        weight: FlexTensor,
+        bias: FlexTensor,
+        stride: usize,
+        activation: Activation,
+    ) -> FlexTensor {
+        flex_conv(&x, &weight, &bias, None, stride, activation)
     }
 
     fn conv_add_nhwc(
@@ -128,9 +134,9 @@ impl NhwcBackend for Flex {
         bias: FlexTensor,
         residual: FlexTensor,
         stride: usize,
-        relu: bool,
+        activation: Activation,
     ) -> FlexTensor {
-        flex_conv(&x, &weight, &bias, Some(&residual), stride, relu)
+        flex_conv(&x, &weight, &bias, Some(&residual), stride, activation)
     }
 
     fn upsample2_nhwc(x: FlexTensor) -> FlexTensor {
@@ -151,16 +157,16 @@ mod autodiff {
     use burn::backend::tensor::FloatTensor;
     use burn::backend::Flex;
 
-    use super::{conv_shape, dims4, tensor, values, NhwcBackend};
+    use super::{conv_shape, dims4, tensor, values, Activation, NhwcBackend};
 
     fn tensor1(values: Vec<f32>) -> FlexTensor {
         let n = values.len();
         FlexTensor::from_data(burn::tensor::TensorData::new(values, [n]))
     }
 
-    /// The input, the weight, the stride, and the output if a ReLU
-    /// followed.
-    type ConvState = (FlexTensor, FlexTensor, usize, Option<FlexTensor>);
+    /// The input, the weight, the stride, and the activation with its
+    /// output if one followed.
+    type ConvState = (FlexTensor, FlexTensor, usize, Option<(Activation, FlexTensor)>);
 
     #[derive(Debug)]
     struct ConvBackward;
@@ -193,12 +199,12 @@ mod autodiff {
         grad: FlexTensor,
         [node_x, node_w, node_b]: [Option<NodeId>; 3],
         node_residual: Option<NodeId>,
-        (x, weight, stride, relu_out): ConvState,
+        (x, weight, stride, activated): ConvState,
         grads: &mut Gradients,
     ) {
         let s = conv_shape(&x, &weight, stride);
-        let grad = match relu_out {
-            Some(out) => tensor(crate::relu_grad(&values(&grad), &values(&out)), dims4(&out)),
+        let grad = match activated {
+            Some((activation, out)) => tensor(activation.grad(&values(&grad), &values(&out)), dims4(&out)),
             None => grad,
         };
         let g = values(&grad);
@@ -244,17 +250,17 @@ mod autodiff {
             weight: FloatTensor<Self>,
             bias: FloatTensor<Self>,
             stride: usize,
-            relu: bool,
+            activation: Activation,
         ) -> FloatTensor<Self> {
             let parents = [x.node(), weight.node(), bias.node()];
             let [x, weight, bias] = [x, weight, bias].map(|t| t.into_primitive());
             match ConvBackward.prepare::<C>(parents).compute_bound().stateful() {
                 OpsKind::Tracked(prep) => {
-                    let out = Flex::conv_nhwc(x.clone(), weight.clone(), bias, stride, relu);
-                    let relu_out = relu.then(|| out.clone());
-                    prep.finish((x, weight, stride, relu_out), out)
+                    let out = Flex::conv_nhwc(x.clone(), weight.clone(), bias, stride, activation);
+                    let activated = (activation != Activation::Linear).then(|| (activation, out.clone()));
+                    prep.finish((x, weight, stride, activated), out)
                 }
-                OpsKind::UnTracked(prep) => prep.finish(Flex::conv_nhwc(x, weight, bias, stride, relu)),
+                OpsKind::UnTracked(prep) => prep.finish(Flex::conv_nhwc(x, weight, bias, stride, activation)),
             }
         }
 
@@ -264,17 +270,19 @@ mod autodiff {
             bias: FloatTensor<Self>,
             residual: FloatTensor<Self>,
             stride: usize,
-            relu: bool,
+            activation: Activation,
         ) -> FloatTensor<Self> {
             let parents = [x.node(), weight.node(), bias.node(), residual.node()];
             let [x, weight, bias, residual] = [x, weight, bias, residual].map(|t| t.into_primitive());
             match ConvAddBackward.prepare::<C>(parents).compute_bound().stateful() {
                 OpsKind::Tracked(prep) => {
-                    let out = Flex::conv_add_nhwc(x.clone(), weight.clone(), bias, residual, stride, relu);
-                    let relu_out = relu.then(|| out.clone());
-                    prep.finish((x, weight, stride, relu_out), out)
+                    let out = Flex::conv_add_nhwc(x.clone(), weight.clone(), bias, residual, stride, activation);
+                    let activated = (activation != Activation::Linear).then(|| (activation, out.clone()));
+                    prep.finish((x, weight, stride, activated), out)
                 }
-                OpsKind::UnTracked(prep) => prep.finish(Flex::conv_add_nhwc(x, weight, bias, residual, stride, relu)),
+                OpsKind::UnTracked(prep) => {
+                    prep.finish(Flex::conv_add_nhwc(x, weight, bias, residual, stride, activation))
+                }
             }
         }
 

@@ -106,16 +106,64 @@ impl ConvShape {
 }
 
 /// What [`conv2d`] does to its output before storing it: add a residual
-/// (a tensor of the output's shape), then a ReLU.
+/// (a tensor of the output's shape), then the activation.
 #[derive(Clone, Copy, Debug)]
 pub struct Epilogue<'a> {
     pub residual: Option<&'a [f32]>,
-    pub relu: bool,
+    pub activation: Activation,
 }
 
 impl Epilogue<'_> {
     /// Store the convolution as it is.
-    pub const NONE: Self = Self { residual: None, relu: false };
+    pub const NONE: Self = Self { residual: None, activation: Activation::Linear };
+}
+
+/// The nonlinearity after a convolution.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Activation {
+    /// None: the output as it is.
+    Linear,
+    /// `max(x, 0)`.
+    Relu,
+    /// `x` where positive, `slope · x` elsewhere (`0 < slope < 1`): a unit
+    /// negative at every pixel still passes a gradient, so it cannot die.
+    Leaky(f32),
+}
+
+impl Activation {
+    /// A ReLU with `slope` below zero: [`Self::Relu`] at 0 (bit for bit).
+    pub fn relu_with_slope(slope: f32) -> Self {
+        if slope == 0.0 {
+            Self::Relu
+        } else {
+            Self::Leaky(slope)
+        }
+    }
+
+    /// Applies the activation to `out` in place.
+    pub fn apply(self, out: &mut [f32]) {
+        match self {
+            Self::Linear => {}
+            Self::Relu => out.iter_mut().for_each(|v| *v = v.max(0.0)),
+            Self::Leaky(slope) => out.iter_mut().for_each(|v| {
+                if *v < 0.0 {
+                    *v *= slope;
+                }
+            }),
+        }
+    }
+
+    /// The gradient through the activation, given its output's gradient
+    /// and its output (whose sign is its input's: ReLU's rule, burn's too,
+    /// passes nothing where the output is 0).
+    pub fn grad(self, grad: &[f32], out: &[f32]) -> Vec<f32> {
+        assert_eq!(grad.len(), out.len(), "activation gradient");
+        match self {
+            Self::Linear => grad.to_vec(),
+            Self::Relu => map_pairs(grad, out, |(g, o)| if *o > 0.0 { *g } else { 0.0 }),
+            Self::Leaky(slope) => map_pairs(grad, out, move |(g, o)| if *o > 0.0 { *g } else { *g * slope }),
+        }
+    }
 }
 
 /// `y[b, oy, ox, co] = bias[co] + Σ x[b, iy, ix, ci] · weight[co, ci, ky, kx]`,
@@ -156,11 +204,7 @@ fn conv2d_packed(x: &[f32], weight: &[f32], bias: &[f32], s: ConvShape, epilogue
                 *v += r;
             }
         }
-        if epilogue.relu {
-            for v in out.iter_mut() {
-                *v = v.max(0.0);
-            }
-        }
+        epilogue.activation.apply(out);
     };
     for_each_chunk(&mut out, ow * s.cout, row);
     out
@@ -302,14 +346,6 @@ pub(crate) fn unpack_blocks(packed: &[f32], s: &ConvShape) -> Vec<f32> {
         }
     });
     out
-}
-
-/// The gradient through a ReLU, given its output: `grad` where the output
-/// was positive, zero elsewhere (burn's rule too).
-pub fn relu_grad(grad: &[f32], out: &[f32]) -> Vec<f32> {
-    assert_eq!(grad.len(), out.len(), "relu_grad");
-    let mask = |(g, o): (&f32, &f32)| if *o > 0.0 { *g } else { 0.0 };
-    map_pairs(grad, out, mask)
 }
 
 /// Input channels up to which [`ConvRow`] takes a row of taps at once
@@ -483,9 +519,33 @@ mod tests {
             assert_close(&conv2d(&x, &w, &bias, s, Epilogue::NONE), &want, &format!("{s:?}"));
             let residual = noise(want.len(), 10);
             let fused: Vec<f32> = want.iter().zip(&residual).map(|(v, r)| (v + r).max(0.0)).collect();
-            let epilogue = Epilogue { residual: Some(&residual), relu: true };
+            let epilogue = Epilogue { residual: Some(&residual), activation: Activation::Relu };
             assert_close(&conv2d(&x, &w, &bias, s, epilogue), &fused, &format!("residual + relu {s:?}"));
+            let leaky: Vec<f32> = want.iter().map(|&v| if v < 0.0 { 0.1 * v } else { v }).collect();
+            let epilogue = Epilogue { residual: None, activation: Activation::Leaky(0.1) };
+            assert_close(&conv2d(&x, &w, &bias, s, epilogue), &leaky, &format!("leaky {s:?}"));
         }
+    }
+
+    #[test]
+    fn activations_and_their_gradients_take_their_values() {
+        let out = |a: Activation| {
+            let mut v = [-2.0, -0.5, 0.0, 3.0];
+            a.apply(&mut v);
+            v
+        };
+        assert_eq!(out(Activation::Linear), [-2.0, -0.5, 0.0, 3.0]);
+        assert_eq!(out(Activation::Relu), [0.0, 0.0, 0.0, 3.0]);
+        assert_eq!(out(Activation::Leaky(0.25)), [-0.5, -0.125, 0.0, 3.0]);
+        let g = [1.0, 2.0, 3.0, 4.0];
+        assert_eq!(Activation::Relu.grad(&g, &out(Activation::Relu)), [0.0, 0.0, 0.0, 4.0]);
+        assert_eq!(Activation::Leaky(0.25).grad(&g, &out(Activation::Leaky(0.25))), [0.25, 0.5, 0.75, 4.0]);
+        assert_eq!(Activation::Linear.grad(&g, &out(Activation::Linear)), g);
+        // Slope 0 is the ReLU itself, so a network without the setting is unchanged.
+        assert_eq!(
+            (Activation::relu_with_slope(0.0), Activation::relu_with_slope(0.1)),
+            (Activation::Relu, Activation::Leaky(0.1))
+        );
     }
 
     #[test]

@@ -40,6 +40,6 @@ pub mod burn;
 #[cfg(test)]
 mod testutil;
 
-pub use conv::{conv2d, conv2d_grad_input, conv2d_grad_weight, relu_grad, ConvShape, Epilogue};
+pub use conv::{conv2d, conv2d_grad_input, conv2d_grad_weight, Activation, ConvShape, Epilogue};
 pub use threads::warm;
 pub use upsample::{upsample2, upsample2_grad};

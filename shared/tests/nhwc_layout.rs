@@ -34,8 +34,8 @@ fn flex_takes_the_channels_last_path() {
 fn both_layouts_give_the_same_q_values() {
     let device = Device::flex();
     device.seed(3);
-    for (channels, stride) in [(6, 1), (7, 1), (6, 2), (7, 4)] {
-        let net = cpu(channels).with_stride(stride).init(&device);
+    for (channels, stride, leaky) in [(6, 1, None), (7, 1, None), (6, 2, None), (7, 4, None), (7, 4, Some(0.1))] {
+        let net = cpu(channels).with_stride(stride).with_leaky_relu(leaky).init(&device);
         // Make the zero-initialised output layer non-zero, so Q varies.
         let net = net.map(&mut Shake);
         let x = input(3, channels, 32, 64, &device);
@@ -44,7 +44,7 @@ fn both_layouts_give_the_same_q_values() {
         assert_eq!(nhwc.dims(), [3, 32, 64]);
         let (a, b) = (vec(nhwc), vec(nchw));
         assert!(b.iter().any(|v| (v - b[0]).abs() > 1e-3), "Q should vary over pixels");
-        assert_close(a, b, 1e-4, &format!("Q, {channels} channels, stride {stride}"));
+        assert_close(a, b, 1e-4, &format!("Q, {channels} channels, stride {stride}, leaky {leaky:?}"));
     }
 }
 
@@ -69,12 +69,13 @@ fn both_layouts_give_the_same_gradients() {
     device.seed(5);
     let x = input(2, 6, 32, 64, &device);
     let weights = input(1, 1, 32, 64, &device).reshape([1, 32, 64]);
-    for stride in [1, 4] {
-        let net = cpu(6).with_stride(stride).init(&device).map(&mut Shake).map(&mut Leaves);
+    for (stride, leaky) in [(1, None), (4, None), (4, Some(0.1))] {
+        let net = cpu(6).with_stride(stride).with_leaky_relu(leaky);
+        let net = net.init(&device).map(&mut Shake).map(&mut Leaves);
         let (a, b) = (grads(&net, &x, &weights, ChannelOrder::Nhwc), grads(&net, &x, &weights, ChannelOrder::Nchw));
         assert_eq!(a.len(), b.len());
         for (i, (ga, gb)) in a.into_iter().zip(b).enumerate() {
-            assert_close(ga, gb, 1e-3, &format!("stride {stride}, parameter {i}"));
+            assert_close(ga, gb, 1e-3, &format!("stride {stride}, leaky {leaky:?}, parameter {i}"));
         }
     }
 }

@@ -87,6 +87,13 @@ pub struct TrainConfig {
     #[arg(long)]
     #[serde(default)]
     pub stem: Option<usize>,
+    /// Leaky ReLUs with this slope below zero in every network, e.g. 0.1
+    /// (default: the paper's ReLUs). A kitting network at 320×160 starts
+    /// with a quarter of its units dead in each RM state, and the dead
+    /// ones never come back (`trainer dormant`, docs/RESULTS.md).
+    #[arg(long, value_name = "SLOPE")]
+    #[serde(default)]
+    pub leaky_relu: Option<f32>,
     /// Camera and network resolution (default: the preset's).
     #[arg(long)]
     pub resolution: Option<Resolution>,
@@ -272,7 +279,9 @@ impl TrainConfig {
     /// The network of each heatmap for `in_channels` inputs.
     pub fn fcn(&self, in_channels: usize) -> dqrm_shared::net::FcnConfig {
         let fcn = self.preset.fcn(in_channels, self.resolution());
-        fcn.overridden(self.base, self.blocks, self.skips, self.stride).with_stem(self.stem)
+        fcn.overridden(self.base, self.blocks, self.skips, self.stride)
+            .with_stem(self.stem)
+            .with_leaky_relu(self.leaky_relu)
     }
 
     /// The paper gives DQN the held-block channel in kitting only.
@@ -302,6 +311,10 @@ impl TrainConfig {
         check(self.lr > 0.0 && self.lr.is_finite(), "--lr must be positive")?;
         check(self.batch_size >= 2, "--batch-size must be at least 2")?;
         check(self.stem != Some(0), "--stem must be at least 1 (units of the first layer)")?;
+        check(
+            self.leaky_relu.is_none_or(|a| a > 0.0 && a < 1.0),
+            "--leaky-relu must lie strictly between 0 and 1 (the slope below zero, e.g. 0.1)",
+        )?;
         check(self.train_every >= 1, "--train-every must be at least 1")?;
         check(self.demo_buffer >= 1 && self.explore_buffer >= 1, "buffer capacities must be at least 1")?;
         check(self.eval_every >= 1 && self.eval_episodes >= 1, "--eval-every and --eval-episodes must be at least 1")?;

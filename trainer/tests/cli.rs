@@ -87,6 +87,9 @@ fn bad_arguments_are_rejected_with_a_reason() {
     let out = trainer(&["train", "--task", "kitting", "--stem", "0", "--runs-dir", runs]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("--stem must be at least 1"), "{}", stderr(&out));
+    let out = trainer(&["train", "--task", "kitting", "--leaky-relu", "1.5", "--runs-dir", "unused"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--leaky-relu must lie strictly between 0 and 1"), "{}", stderr(&out));
     // None of the refused runs left a folder behind.
     assert!(!runs_dir.exists(), "refused settings created {}", runs_dir.display());
     assert!(trainer(&["--help"]).status.success());
@@ -298,7 +301,7 @@ fn a_resumed_run_ends_exactly_as_the_uninterrupted_one() {
         "train", "--task", "kitting", "--variant", "dqrm", "--demos", "2", "--base", "4", "--batch-size", "8",
         "--batch-steps", "12", "--eval-every", "3", "--eval-episodes", "1", "--checkpoint-every", "1",
         "--explore-buffer", "20", "--target-update-every", "5", "--counterfactual",
-        "--policy-average", "0.8", "--demo-margin", "0.05", "--demo-margin-radius", "0.02", "--double-q", "--stem", "6",
+        "--policy-average", "0.8", "--demo-margin", "0.05", "--demo-margin-radius", "0.02", "--double-q", "--stem", "6", "--leaky-relu", "0.1",
         "--explore-occupied", "0.5", "--runs-dir", runs.to_str().expect("utf-8"),
     ];
     let out = trainer(&args);

@@ -96,7 +96,7 @@ fn narrow(x: &[f32], packed: &[f32], bias: &[f32], s: ConvShape, epilogue: Epilo
             }
             launch(TileProducts { v, u: &u, s: &s, blocks, m: &mut *m }, &s);
             let at = Products { m, n };
-            let epilogue = Epilogue { residual, relu: epilogue.relu };
+            let epilogue = Epilogue { residual, ..epilogue };
             vectorized(OutputTiles {
                 at,
                 bias,
@@ -146,7 +146,7 @@ fn wide(x: &[f32], packed: &[f32], bias: &[f32], s: ConvShape, epilogue: Epilogu
             let (first, out_first) = (rows.start, rows.start + i * unit);
             let tiles = i * unit * tw..(i + 1) * unit * tw;
             let at = Products { m: &at.m[tiles.start * cb..], ..at };
-            let epilogue = Epilogue { residual, relu: epilogue.relu };
+            let epilogue = Epilogue { residual, ..epilogue };
             vectorized(OutputTiles { at, bias, s: &s, first, out_first, tiles, epilogue, out });
         });
     }
@@ -487,11 +487,7 @@ impl OutputTiles<'_> {
                         *v += r;
                     }
                 }
-                if self.epilogue.relu {
-                    for v in y.iter_mut() {
-                        *v = v.max(0.0);
-                    }
-                }
+                self.epilogue.activation.apply(y);
                 self.out[at..][..N].copy_from_slice(y);
             }
         }
@@ -523,7 +519,7 @@ mod tests {
             let want: Vec<f32> =
                 naive_conv(&x, &w, &bias, s).iter().zip(&residual).map(|(v, r)| (v + r).max(0.0)).collect();
             let packed = pack_blocks(&s, |co, ci, t| w[(co * s.cin + ci) * 9 + t]);
-            let epilogue = Epilogue { residual: Some(&residual), relu: true };
+            let epilogue = Epilogue { residual: Some(&residual), activation: crate::Activation::Relu };
             let got = narrow(&x, &packed, &bias, s, epilogue);
             assert_close(&got, &want, &format!("narrow {s:?}"));
             // The two schedules compute each value the same way: the same

@@ -10,11 +10,12 @@ use burn::tensor::activation;
 use serde::{Deserialize, Serialize};
 
 use super::nhwc;
+use dqrm_kernels::Activation;
 
 /// Shape of one fully convolutional Q network. Checkpoints hold it as
 /// JSON; a field added later reads from older files at its default (what
 /// every network was before the field existed).
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FcnConfig {
     /// Input channels: RGB, the held-block channel, the RM one-hot.
     pub in_channels: usize,
@@ -48,6 +49,15 @@ pub struct FcnConfig {
     /// whatever the camera sees.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stem: Option<usize>,
+    /// Leaky ReLUs with this slope below zero in place of every ReLU
+    /// (default: none, the paper's ReLUs). A kitting network at 320×160
+    /// starts with a quarter of its units dead in each RM state: the RM
+    /// one-hot and the held-block channel are the same at every pixel, so
+    /// a unit they push below zero is below zero across the table, passes
+    /// no gradient, and never comes back (`trainer dormant`,
+    /// docs/RESULTS.md). A leaky unit always passes `slope` of it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leaky_relu: Option<f32>,
 }
 
 fn default_base() -> usize {
@@ -62,7 +72,7 @@ impl FcnConfig {
     /// `in_channels` inputs, every other field at its default (base 16,
     /// 1 block, no skips, stride 1).
     pub fn new(in_channels: usize) -> Self {
-        Self { in_channels, base: default_base(), blocks: 1, skips: false, stride: 1, stem: None }
+        Self { in_channels, base: default_base(), blocks: 1, skips: false, stride: 1, stem: None, leaky_relu: None }
     }
 
     pub fn with_base(self, base: usize) -> Self {
@@ -83,6 +93,15 @@ impl FcnConfig {
 
     pub fn with_stem(self, stem: Option<usize>) -> Self {
         Self { stem, ..self }
+    }
+
+    pub fn with_leaky_relu(self, leaky_relu: Option<f32>) -> Self {
+        Self { leaky_relu, ..self }
+    }
+
+    /// The activation after each hidden convolution.
+    pub fn activation(&self) -> Activation {
+        Activation::relu_with_slope(self.leaky_relu.unwrap_or(0.0))
     }
 
     /// Units of the first layer.
@@ -148,23 +167,25 @@ impl Block {
 
     /// `x`: `[batch, cin, h, w]` (`layout` NCHW) or `[batch, h, w, cin]`
     /// (NHWC).
-    /// `observe` sees the output of each ReLU: `c1`, `c2` and, with
-    /// `relu_out`, `out`.
+    /// `act` is the network's ReLU ([`FcnConfig::activation`]); `observe`
+    /// sees the output of each: `c1`, `c2` and, with `relu_out`, `out`.
     fn forward(
         &self,
         x: Tensor<4>,
         layout: ChannelOrder,
+        act: Activation,
         observe: &mut dyn FnMut(&'static str, &Tensor<4>),
     ) -> Tensor<4> {
-        let y = layout.conv(&self.c1, x.clone(), None, true);
+        let y = layout.conv(&self.c1, x.clone(), None, act);
         observe("c1", &y);
-        let y = layout.conv(&self.c2, y, None, true);
+        let y = layout.conv(&self.c2, y, None, act);
         observe("c2", &y);
         let skip = match &self.shortcut {
-            Some(conv) => layout.conv(conv, x, None, false),
+            Some(conv) => layout.conv(conv, x, None, Activation::Linear),
             None => x,
         };
-        let y = layout.conv(&self.c3, y, Some(skip), self.relu_out);
+        let out = if self.relu_out { act } else { Activation::Linear };
+        let y = layout.conv(&self.c3, y, Some(skip), out);
         if self.relu_out {
             observe("out", &y);
         }
@@ -195,9 +216,8 @@ pub enum ChannelOrder {
 }
 
 impl ChannelOrder {
-    /// `conv`, plus `residual`, then a ReLU if `relu` (one pass on the CPU
-    /// path).
-    fn conv(self, conv: &Conv2d, x: Tensor<4>, residual: Option<Tensor<4>>, relu: bool) -> Tensor<4> {
+    /// `conv`, plus `residual`, then `act` (one pass on the CPU path).
+    fn conv(self, conv: &Conv2d, x: Tensor<4>, residual: Option<Tensor<4>>, act: Activation) -> Tensor<4> {
         match self {
             Self::Nchw => {
                 let y = conv.forward(x);
@@ -205,13 +225,13 @@ impl ChannelOrder {
                     Some(r) => y + r,
                     None => y,
                 };
-                if relu {
-                    activation::relu(y)
-                } else {
-                    y
+                match act {
+                    Activation::Linear => y,
+                    Activation::Relu => activation::relu(y),
+                    Activation::Leaky(slope) => activation::leaky_relu(y, f64::from(slope)),
                 }
             }
-            Self::Nhwc => nhwc::conv(conv, x, residual, relu),
+            Self::Nhwc => nhwc::conv(conv, x, residual, act),
         }
     }
 
@@ -339,6 +359,9 @@ pub struct Fcn {
     head: Vec<Block>,
     skips: bool,
     stride: usize,
+    /// [`FcnConfig::leaky_relu`]'s slope, 0 for ReLUs (a setting, not a
+    /// weight: checkpoints are unchanged).
+    leak: f32,
 }
 
 impl FcnConfig {
@@ -363,6 +386,7 @@ impl FcnConfig {
             head: zero_output(stage(c, s * s, 1, n, Some(self.head_mid()), false, device), device),
             skips: self.skips,
             stride: s,
+            leak: self.leaky_relu.unwrap_or(0.0),
         }
     }
 
@@ -447,10 +471,11 @@ impl Fcn {
         layout: ChannelOrder,
         observe: &mut dyn FnMut(LayerId, &Tensor<4>),
     ) -> Tensor<3> {
-        let mut x = layout.conv(&self.stem, x, None, true);
+        let act = Activation::relu_with_slope(self.leak);
+        let mut x = layout.conv(&self.stem, x, None, act);
         observe(LayerId { stage: "stem", block: 0, layer: "out" }, &x);
         let mut block = |stage: &'static str, i: usize, b: &Block, x: Tensor<4>| {
-            b.forward(x, layout, &mut |layer, y| observe(LayerId { stage, block: i, layer }, y))
+            b.forward(x, layout, act, &mut |layer, y| observe(LayerId { stage, block: i, layer }, y))
         };
         // The encoder's output at full, 1/2 and 1/4 resolution, for the skips.
         let n = self.encoder.len() / 4;

@@ -252,6 +252,19 @@ mod tests {
     }
 
     #[test]
+    fn leaky_relus_are_a_setting_that_older_configs_read_as_relus() {
+        let old: FcnConfig = serde_json::from_str(r#"{"in_channels": 6, "base": 8, "stride": 4}"#).expect("config");
+        assert_eq!((old.leaky_relu, old.activation()), (None, dqrm_kernels::Activation::Relu));
+        assert!(!serde_json::to_string(&old).expect("json").contains("leaky"), "written as before");
+        let leaky = old.with_leaky_relu(Some(0.1));
+        assert_eq!(leaky.activation(), dqrm_kernels::Activation::Leaky(0.1));
+        let json = serde_json::to_string(&leaky).expect("json");
+        assert_eq!(serde_json::from_str::<FcnConfig>(&json).expect("read back"), leaky);
+        // Both layouts compute it alike (tests/nhwc_layout.rs), and the
+        // kernels' tests check its values and gradient.
+    }
+
+    #[test]
     fn paper_preset_is_resnet43_at_320x160() {
         let device = Device::flex();
         let config = NetPreset::Paper.fcn(10, Resolution::PAPER);

@@ -24,8 +24,9 @@ pub const CONFIG_FORMAT: &str = "dqrm-run-config";
 /// every earlier run did); version 7 `explore_occupied` (0: the same) and
 /// `buffer_demos` (none: every demonstration in the buffer, the same);
 /// version 8 `demo_margin_radius` (0: the demonstrated pixel alone, the
-/// same) and `stem` (none: the base width, the same).
-pub const CONFIG_VERSION: u32 = 8;
+/// same) and `stem` (none: the base width, the same); version 9
+/// `leaky_relu` (none: ReLUs, the same).
+pub const CONFIG_VERSION: u32 = 9;
 
 /// Fields whose command-line default is not what a trainer of an earlier
 /// version did when a file lacks them: (field, the version whose default
@@ -111,7 +112,7 @@ mod tests {
         config.seed = 7;
         config.skips = Some(false);
         let text = to_json(&config);
-        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 8"));
+        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 9"));
         assert_eq!(from_json(&text).expect("today's file"), config);
         // Version 1, before `skips` existed.
         let v1 = r#"{"task": "stack", "variant": "dqn_rs", "seed": 3, "lr": 0.001}"#;
@@ -147,13 +148,17 @@ mod tests {
         let v7 = r#"{"format": "dqrm-run-config", "version": 7, "task": "kitting", "demo_margin": 0.05}"#;
         let read = from_json(v7).expect("a version 7 file");
         assert_eq!((read.demo_margin, read.demo_margin_radius, read.stem), (0.05, 0.0, None));
+        // Version 9's from a version 8 file: ReLUs.
+        let v8 = r#"{"format": "dqrm-run-config", "version": 8, "task": "kitting", "stem": 32}"#;
+        let read = from_json(v8).expect("a version 8 file");
+        assert_eq!((read.stem, read.leaky_relu), (Some(32), None));
     }
 
     #[test]
     fn foreign_newer_or_unknown_configs_are_clear_errors() {
         let err = |text: &str| format!("{:#}", from_json(text).expect_err("refused"));
         assert!(err(r#"{"format":"other","task":"stack"}"#).contains("is not \"dqrm-run-config\""));
-        assert!(err(r#"{"version":9,"task":"stack"}"#).contains("newer than this trainer"));
+        assert!(err(r#"{"version":10,"task":"stack"}"#).contains("newer than this trainer"));
         assert!(err(r#"{"task":"stack","warp_drive":true}"#).contains("warp_drive"));
         assert!(err(r#"{"seed":1}"#).contains("no task"));
     }
