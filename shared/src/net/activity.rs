@@ -4,14 +4,17 @@
 //! measure (Sokar et al. 2023, "The Dormant Neuron Phenomenon in Deep
 //! Reinforcement Learning") scores unit `i` of a layer by its mean
 //! activation over the inputs, divided by the mean over the layer's units;
-//! a unit scoring at most `τ` is dormant (`τ = 0`: dead).
+//! a unit scoring at most `τ` is dormant (`τ = 0`: dead). Units are scored
+//! by their positive part, so in a network of leaky ReLUs
+//! (`FcnConfig::leaky_relu`) a dead unit is one that is negative at every
+//! pixel: it still gets the slope's share of the gradient, and can return.
 
 use burn::prelude::*;
 
 use super::fcn::{ChannelOrder, Fcn, LayerId};
 
-/// The mean output of each unit of one ReLU layer over a batch of images
-/// and all their pixels.
+/// The mean positive part of each unit's output of one ReLU layer over a
+/// batch of images and all their pixels (for ReLUs, the mean output).
 #[derive(Clone, Debug, PartialEq)]
 pub struct LayerActivity {
     pub layer: LayerId,
@@ -43,7 +46,8 @@ pub fn activity(fcn: &Fcn, x: Tensor<4>) -> Vec<LayerActivity> {
     let x = layout.prepare(x, fcn.stride());
     fcn.forward_observed(x, layout, &mut |layer, y| {
         let c = y.dims()[channel_axis];
-        let means = y.clone().swap_dims(channel_axis, 3).reshape([-1, c as i32]).mean_dim(0);
+        let positive = y.clone().clamp_min(0.0);
+        let means = positive.swap_dims(channel_axis, 3).reshape([-1, c as i32]).mean_dim(0);
         let unit_means = means.into_data().try_into_vec::<f32>().expect("activations should be f32");
         out.push(LayerActivity { layer, unit_means });
     });
@@ -63,6 +67,23 @@ mod tests {
         assert_eq!((a.dormant(0.0), a.dormant(0.1), a.dormant(1.0), a.dormant(3.0)), (1, 2, 3, 4));
         let dead = LayerActivity { layer, unit_means: vec![0.0; 5] };
         assert_eq!(dead.dormant(0.0), 5);
+    }
+
+    #[test]
+    fn leaky_units_are_scored_by_their_positive_part() {
+        // The same weights with leaky ReLUs: the stem's positive part is
+        // the ReLU net's output, so its means agree; every mean is >= 0.
+        let device = Device::flex();
+        let relu = FcnConfig::new(3).with_base(4).init(&device);
+        let leaky = relu.clone().with_leak(0.1);
+        let x = Tensor::<4>::random([2, 3, 16, 32], burn::tensor::Distribution::Uniform(0.0, 1.0), &device);
+        let (r, l) = (activity(&relu, x.clone()), activity(&leaky, x));
+        assert_eq!(r.len(), l.len());
+        for (u, (a, b)) in r[0].unit_means.iter().zip(&l[0].unit_means).enumerate() {
+            assert!((a - b).abs() <= 1e-6 * (1.0 + a.abs()), "stem unit {u}: {a} vs {b}");
+        }
+        assert!(l.iter().all(|a| a.unit_means.iter().all(|&m| m >= 0.0)), "positive parts");
+        assert_ne!(r[1..], l[1..], "the leak reaches the later layers");
     }
 
     #[test]

@@ -425,6 +425,12 @@ impl FcnConfig {
 }
 
 impl Fcn {
+    /// The same weights with another slope (tests compare the two).
+    #[cfg(test)]
+    pub(crate) fn with_leak(self, leak: f32) -> Self {
+        Self { leak, ..self }
+    }
+
     /// This network with the output convolution's bias fixed at `q`: set to
     /// it and not trained (its weights start at zero, so a fresh network
     /// says `q` at every pixel, and `q` stays the level every pixel sits at

@@ -2,7 +2,9 @@
 //! still reacts to the image, state by state of the oracle's episode on a
 //! test seed ([`dqrm_shared::net::activity`], ReDo's measure). A network
 //! whose first layer is dead in some RM state draws the same heatmap there
-//! whatever the camera sees.
+//! whatever the camera sees. With leaky ReLUs a unit is scored by its
+//! positive part: dead means negative at every pixel (it still learns
+//! through the slope).
 
 use std::path::PathBuf;
 
