@@ -12,6 +12,7 @@ pub mod demo;
 pub mod env;
 pub mod episode;
 pub mod features;
+pub mod grasp;
 pub mod hash;
 pub mod metrics;
 pub mod net;

@@ -49,6 +49,10 @@ enum Command {
     /// Dead and dormant units of a checkpoint's networks, state by state of
     /// an oracle episode (ReDo's measure).
     Dormant(cmd::dormant::Args),
+    /// How far from its block's centre each pick of some episodes took
+    /// hold, and how often the block then landed where no proposition sees
+    /// it.
+    Grasps(cmd::grasps::Args),
     /// Train the abstract-state classifier (a learned labelling function)
     /// and report its accuracy on held-out seeds.
     Classify(cmd::classify::Args),
@@ -85,6 +89,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Heatmap(args) => cmd::heatmap::run(args),
         Command::Figure(args) => cmd::figure::run(args),
         Command::Dormant(args) => cmd::dormant::run(args),
+        Command::Grasps(args) => cmd::grasps::run(args),
         Command::Classify(args) => cmd::classify::run(args),
         Command::Rm(args) => cmd::rm::run(args),
         Command::Bench(args) => cmd::bench::run(args),

@@ -41,6 +41,14 @@ fn demos_then_replay_reproduces_every_episode() {
     let out = trainer(&["replay", f]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(String::from_utf8_lossy(&out.stdout).contains("all 12 episodes"));
+    // The oracle takes its 36 blocks by the pixel over their centres and
+    // lands every one.
+    let out = trainer(&["grasps", f]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(table.contains("| demos | 12 | 12 | 36 |"), "{table}");
+    let pooled = table.lines().find(|l| l.starts_with("all 1 files: 36 grasps |")).expect("the pooled line");
+    assert!(pooled.ends_with("| 0 (0%) |"), "{table}");
 }
 
 #[test]

@@ -7,6 +7,7 @@ pub mod compare;
 pub mod demos;
 pub mod dormant;
 pub mod figure;
+pub mod grasps;
 pub mod heatmap;
 pub mod index;
 pub mod reeval;

@@ -1,0 +1,121 @@
+//! `trainer grasps`: how far from its block's centre every pick of some
+//! episodes took hold, and how often the place after it left the block where
+//! no proposition sees it ([`dqrm_shared::grasp`]). The camera does not see
+//! a held block, so a policy that grasps off-centre places blind to it.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use dqrm_shared::grasp::{grasps, Grasp, Landing};
+use dqrm_shared::world::PhysicsConfig;
+
+use crate::files::{episode_files, read_episodes};
+use crate::progress::bar;
+use crate::rundir::{is_run, RunDir};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Episode files, folders of them, or run folders (a run's in-run
+    /// evaluation episodes, in batch-step order).
+    #[arg(required = true)]
+    paths: Vec<PathBuf>,
+    /// Grasps at least this far from the block's centre are counted as far
+    /// (millimetres; 7.5 is a kitting plate's slack around a block).
+    #[arg(long, default_value_t = 7.5)]
+    far_mm: f32,
+}
+
+/// Bands of grasp distance for the pooled table, millimetres.
+const BANDS_MM: [f32; 7] = [0.0, 2.5, 5.0, 7.5, 10.0, 12.5, 15.0];
+
+pub fn run(args: Args) -> Result<()> {
+    let files = files_of(&args.paths)?;
+    let progress = bar(files.len() as u64, "grasps");
+    println!(
+        "| file | episodes | success | grasps | mean from centre | at least {} mm | landed nowhere |",
+        args.far_mm
+    );
+    println!("|---|---|---|---|---|---|---|");
+    let mut all: Vec<Grasp> = vec![];
+    for file in &files {
+        let episodes = read_episodes(file)?;
+        let mut gs = vec![];
+        for (i, e) in episodes.iter().enumerate() {
+            let replayed = grasps(e, PhysicsConfig::default());
+            gs.extend(replayed.map_err(|err| anyhow::anyhow!("{} episode {i}: {err}", file.display()))?);
+        }
+        let successes = episodes.iter().filter(|e| e.success).count();
+        let name = file.file_stem().unwrap_or_default().to_string_lossy();
+        println!("| {name} | {} | {successes} | {} | {} |", episodes.len(), gs.len(), row(&gs, args.far_mm));
+        all.extend(gs);
+        progress.inc(1);
+    }
+    progress.finish_and_clear();
+    println!("\nall {} files: {} grasps | {} |\n", files.len(), all.len(), row(&all, args.far_mm));
+    println!("| from the block's centre | placed | landed nowhere |");
+    println!("|---|---|---|");
+    for (i, lo) in BANDS_MM.iter().enumerate() {
+        let hi = BANDS_MM.get(i + 1).copied().unwrap_or(f32::INFINITY);
+        let band: Vec<&Grasp> = all.iter().filter(|g| (*lo..hi).contains(&(g.distance() * 1000.0))).collect();
+        let placed = band.iter().filter(|g| g.landing.is_some()).count();
+        let nowhere = band.iter().filter(|g| g.landing == Some(Landing::Nowhere)).count();
+        let label = if hi.is_finite() { format!("{lo}–{hi} mm") } else { format!("{lo} mm and more") };
+        println!("| {label} | {placed} | {} |", share(nowhere, placed));
+    }
+    Ok(())
+}
+
+/// Mean distance, share of far grasps and share of placed blocks that
+/// landed nowhere.
+fn row(gs: &[Grasp], far_mm: f32) -> String {
+    let mean_mm = gs.iter().map(|g| g.distance()).sum::<f32>() * 1000.0 / gs.len().max(1) as f32;
+    let far = gs.iter().filter(|g| g.distance() * 1000.0 >= far_mm).count();
+    let placed = gs.iter().filter(|g| g.landing.is_some()).count();
+    let nowhere = gs.iter().filter(|g| g.landing == Some(Landing::Nowhere)).count();
+    format!("{mean_mm:.1} mm | {} | {}", share(far, gs.len()), share(nowhere, placed))
+}
+
+fn share(n: usize, of: usize) -> String {
+    if of == 0 {
+        return "—".into();
+    }
+    format!("{n} ({:.0}%)", 100.0 * n as f64 / of as f64)
+}
+
+/// The episode files of `paths`: a run folder gives its evaluation episodes
+/// in batch-step order, anything else goes through [`episode_files`].
+fn files_of(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut out = vec![];
+    for path in paths {
+        if !is_run(path) {
+            out.extend(episode_files(std::slice::from_ref(path))?);
+            continue;
+        }
+        let mut files = episode_files(&[RunDir::open(path)?.episodes_dir()])?;
+        files.sort_by_key(|f| trailing_number(f));
+        out.extend(files);
+    }
+    Ok(out)
+}
+
+/// The number that ends a file's stem (`eval-step-250` gives 250).
+fn trailing_number(file: &Path) -> Option<u64> {
+    let stem = file.file_stem()?.to_string_lossy().into_owned();
+    let digits: String = stem.chars().rev().take_while(char::is_ascii_digit).collect();
+    digits.chars().rev().collect::<String>().parse().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn evaluation_files_sort_by_batch_step() {
+        let mut files: Vec<PathBuf> =
+            ["eval-step-100.jsonl", "eval-step-20.jsonl", "eval-step-1000.jsonl"].map(PathBuf::from).into();
+        files.sort_by_key(|f| trailing_number(f));
+        let names: Vec<_> = files.iter().map(|f| f.to_string_lossy().into_owned()).collect();
+        assert_eq!(names, ["eval-step-20.jsonl", "eval-step-100.jsonl", "eval-step-1000.jsonl"]);
+        assert_eq!(trailing_number(Path::new("demos.jsonl")), None);
+    }
+}
