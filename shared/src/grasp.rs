@@ -48,7 +48,6 @@ pub fn grasps(episode: &Episode, physics: PhysicsConfig) -> Result<Vec<Grasp>, R
     let resolution = env.config().resolution;
     let mut out: Vec<Grasp> = vec![];
     for (i, s) in episode.steps.iter().enumerate() {
-        let centres: Vec<[f32; 3]> = env.world().blocks().iter().map(|b| b.centre).collect();
         let (features, info) =
             env.step_blind(s.action).map_err(|e| ReplayError::Action { step: i, message: e.to_string() })?;
         if features != s.features {
@@ -56,8 +55,10 @@ pub fn grasps(episode: &Episode, physics: PhysicsConfig) -> Result<Vec<Grasp>, R
         }
         match (s.action.primitive, &info.outcome) {
             (Primitive::Pick, Outcome::Picked { block }) => {
+                // A pick disables the block where it lies: its centre is still
+                // the one the cup found.
                 let cup = resolution.world_xy_from_pixel(s.action.u, s.action.v);
-                let c = centres[*block];
+                let c = env.world().block(*block).centre;
                 out.push(Grasp { step: i, block: *block, offset: [cup.x - c[0], cup.y - c[1]], landing: None });
             }
             (Primitive::Place, Outcome::Placed { block, .. }) => {
