@@ -19,6 +19,56 @@ use crate::world::{static_boxes, BlockColour, Outcome, PhysicsConfig, SnapshotEr
 /// The paper's episode horizon.
 pub const PAPER_HORIZON: u32 = 8;
 
+/// What a place action's pixel says goes there. The suction cup keeps a
+/// block at the offset where it took hold, and the camera does not see the
+/// held block (docs/RESULTS.md, "Why kitting fails at 320×160").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlaceAnchor {
+    /// The cup goes over the pixel, and the block with it wherever on it
+    /// the cup took hold (the paper's primitive).
+    #[default]
+    Cup,
+    /// The held block's centre goes over the pixel: the cup comes down
+    /// shifted by where on the block it took hold, which a robot knows from
+    /// its own pick (the pick pixel against the block it saw there).
+    Block,
+}
+
+impl PlaceAnchor {
+    pub const ALL: [Self; 2] = [Self::Cup, Self::Block];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Cup => "cup",
+            Self::Block => "block",
+        }
+    }
+
+    /// The paper's primitive (for `skip_serializing_if`: files that use it
+    /// stay as earlier versions wrote them).
+    pub fn is_cup(&self) -> bool {
+        *self == Self::Cup
+    }
+}
+
+impl std::fmt::Display for PlaceAnchor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for PlaceAnchor {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|a| a.name() == s)
+            .ok_or_else(|| format!("unknown place anchor {s:?}; known: cup (the paper), block"))
+    }
+}
+
 /// Settings of an environment.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -29,17 +79,31 @@ pub struct EnvConfig {
     pub horizon: u32,
     #[serde(default)]
     pub physics: PhysicsConfig,
+    /// What a place's pixel puts there (the paper: the cup).
+    #[serde(default, skip_serializing_if = "PlaceAnchor::is_cup")]
+    pub place: PlaceAnchor,
 }
 
 impl EnvConfig {
     /// The paper's settings for `task`.
     pub fn paper(task: TaskKind) -> Self {
-        Self { task, resolution: Resolution::PAPER, horizon: PAPER_HORIZON, physics: PhysicsConfig::default() }
+        Self {
+            task,
+            resolution: Resolution::PAPER,
+            horizon: PAPER_HORIZON,
+            physics: PhysicsConfig::default(),
+            place: PlaceAnchor::Cup,
+        }
     }
 
     #[must_use]
     pub fn with_resolution(self, resolution: Resolution) -> Self {
         Self { resolution, ..self }
+    }
+
+    #[must_use]
+    pub fn with_place(self, place: PlaceAnchor) -> Self {
+        Self { place, ..self }
     }
 }
 
@@ -147,7 +211,13 @@ impl Env {
         };
         let (outcome, trajectory) = match action.primitive {
             Primitive::Pick => self.world.pick(xy.x, xy.y, z),
-            Primitive::Place => self.world.place(xy.x, xy.y, z),
+            Primitive::Place => {
+                let [x, y] = match self.config.place {
+                    PlaceAnchor::Cup => [xy.x, xy.y],
+                    PlaceAnchor::Block => self.world.cup_over_held_centre([xy.x, xy.y]),
+                };
+                self.world.place(x, y, z)
+            }
         };
         self.t += 1;
         self.refresh();

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::action::Action;
 use crate::camera::{Resolution, ResolutionError};
-use crate::env::{Env, EnvConfig, Step};
+use crate::env::{Env, EnvConfig, PlaceAnchor, Step};
 use crate::features::FeatureSet;
 use crate::policy::Policy;
 use crate::seeds::MAX_SEED;
@@ -70,6 +70,11 @@ pub struct Episode {
     pub seed: u64,
     pub resolution: Resolution,
     pub horizon: u32,
+    /// What a place's pixel put there; written only when it is not the
+    /// paper's cup (so such files are errors to builds before it, and every
+    /// other file reads as before).
+    #[serde(default, skip_serializing_if = "PlaceAnchor::is_cup")]
+    pub place: PlaceAnchor,
     /// Names of the feature bits, so a reader can check they still mean
     /// what they meant when the file was written.
     pub propositions: Vec<String>,
@@ -110,6 +115,7 @@ impl Episode {
             seed: env.seed(),
             resolution: config.resolution,
             horizon: config.horizon,
+            place: config.place,
             propositions: env.spec().propositions.iter().map(|s| s.to_string()).collect(),
             source,
             initial_features: env.features(),
@@ -128,7 +134,7 @@ impl Episode {
 
     /// The environment settings this episode ran with.
     pub fn env_config(&self, physics: PhysicsConfig) -> EnvConfig {
-        EnvConfig { task: self.task, resolution: self.resolution, horizon: self.horizon, physics }
+        EnvConfig { task: self.task, resolution: self.resolution, horizon: self.horizon, physics, place: self.place }
     }
 
     /// The abstract states `σ0 … σn` of the episode, for reward machines.

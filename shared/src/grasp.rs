@@ -86,7 +86,7 @@ fn block_propositions(env: &Env, block: usize) -> FeatureSet {
 mod tests {
     use super::*;
     use crate::action::Action;
-    use crate::env::EnvConfig;
+    use crate::env::{EnvConfig, PlaceAnchor};
     use crate::episode::{rollout, EpisodeStep, Source};
     use crate::task::{OracleOrder, TaskKind};
 
@@ -128,14 +128,15 @@ mod tests {
     }
 
     /// The oracle's first pick and place on kitting, with the pick moved
-    /// `du` pixels along the image's width.
-    fn first_block(du: i64) -> Grasp {
+    /// `du` pixels along the image's width, placing with `place`.
+    fn first_block(du: i64, place: PlaceAnchor) -> Grasp {
         let seed = 3;
         let oracle = oracle_episode(TaskKind::Kitting, seed);
         let pick = oracle.steps[0].action;
         let moved = Action::pick((i64::from(pick.u) + du) as u32, pick.v);
-        let mut env = Env::new(EnvConfig::paper(TaskKind::Kitting), seed);
+        let mut env = Env::new(EnvConfig::paper(TaskKind::Kitting).with_place(place), seed);
         let mut episode = Episode::start(&env, Source::Human);
+        assert_eq!(episode.place, place);
         for action in [moved, oracle.steps[1].action] {
             let step = env.step(action).expect("in the image");
             episode.push(&env, EpisodeStep::of(action, step));
@@ -155,9 +156,20 @@ mod tests {
     #[test]
     fn an_edge_grasp_lands_a_kitting_block_nowhere() {
         let res = EnvConfig::paper(TaskKind::Kitting).resolution;
-        let edge = first_block(EDGE_SHIFT);
+        let edge = first_block(EDGE_SHIFT, PlaceAnchor::Cup);
         assert!((edge.distance() - EDGE_SHIFT as f32 * res.pixel_size()).abs() < res.pixel_size(), "{edge:?}");
         assert_eq!(edge.landing, Some(Landing::Nowhere), "{edge:?}");
-        assert_eq!(first_block(0).landing, Some(Landing::Seen));
+        assert_eq!(first_block(0, PlaceAnchor::Cup).landing, Some(Landing::Seen));
+    }
+
+    /// Placing with the block's centre over the pixel, the same edge grasp
+    /// lands the block in its plate (and the episode replays with that
+    /// primitive: `grasps` replays from the record).
+    #[test]
+    fn placing_by_the_block_lands_an_edge_grasp() {
+        let edge = first_block(EDGE_SHIFT, PlaceAnchor::Block);
+        assert!(edge.distance() > 0.015, "{edge:?}");
+        assert_eq!(edge.landing, Some(Landing::Seen), "{edge:?}");
+        assert_eq!(first_block(0, PlaceAnchor::Block).landing, Some(Landing::Seen));
     }
 }

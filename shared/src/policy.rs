@@ -2,7 +2,7 @@
 //! a trained policy.
 
 use crate::action::Action;
-use crate::env::{Env, EnvConfig};
+use crate::env::{Env, EnvConfig, PlaceAnchor};
 use crate::net::{encode_state, Heatmaps, InputSpec};
 use crate::rm::{RewardMachine, RewardScheme, RmState};
 use crate::task::TaskKind;
@@ -17,8 +17,8 @@ pub trait Policy {
 
 /// What a trained policy is, apart from its weights: the task, the reward
 /// scheme (the paper's variant), the input its networks read, the reward
-/// machine that tells it its RM state, and whether invalid primitives are
-/// masked. Stored in every checkpoint's description; the trainer's agent
+/// machine that tells it its RM state, whether invalid primitives are
+/// masked, and the place primitive it was trained with. Stored in every checkpoint's description; the trainer's agent
 /// and the browser's policy are this plus a network.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PolicySpec {
@@ -29,6 +29,8 @@ pub struct PolicySpec {
     /// Greedy and random actions only pick with an empty gripper and only
     /// place while holding.
     pub mask_invalid: bool,
+    /// What its place actions' pixels put there (the paper: the cup).
+    pub place: PlaceAnchor,
 }
 
 /// A description whose parts do not fit together.
@@ -56,7 +58,19 @@ impl PolicySpec {
         if input.rm_states != 0 && input.rm_states != rm.len() {
             return Err(PolicyError::RmStates { expected: input.rm_states, found: rm.len() });
         }
-        Ok(Self { task, scheme, input, rm, mask_invalid })
+        Ok(Self { task, scheme, input, rm, mask_invalid, place: PlaceAnchor::Cup })
+    }
+
+    /// The same policy, trained with places anchored by `place`.
+    #[must_use]
+    pub fn with_place(self, place: PlaceAnchor) -> Self {
+        Self { place, ..self }
+    }
+
+    /// The scenes this policy acts in: its task, camera and place primitive,
+    /// with the paper's horizon and physics.
+    pub fn env_config(&self) -> EnvConfig {
+        EnvConfig::paper(self.task).with_resolution(self.input.resolution).with_place(self.place)
     }
 
     /// The RM state of the environment's current abstract state.
@@ -86,9 +100,18 @@ impl PolicySpec {
 
     /// Why the policy cannot act in `config`'s scenes, if it cannot.
     pub fn mismatch(&self, config: &EnvConfig) -> Option<String> {
-        let (task, res) = (self.task, self.input.resolution);
-        (config.task != task || config.resolution != res).then(|| {
-            format!("the policy was trained on {task} at {res}; the scene is {} at {}", config.task, config.resolution)
+        let (task, res, place) = (self.task, self.input.resolution, self.place);
+        if config.task != task || config.resolution != res {
+            return Some(format!(
+                "the policy was trained on {task} at {res}; the scene is {} at {}",
+                config.task, config.resolution
+            ));
+        }
+        (config.place != place).then(|| {
+            format!(
+                "the policy was trained placing with the {place} over the pixel; the scene places with the {}",
+                config.place
+            )
         })
     }
 }

@@ -266,6 +266,13 @@ impl World {
         (Outcome::Picked { block }, trajectory)
     }
 
+    /// Where the cup must be for the held block's centre to lie over
+    /// `point` (the point itself when nothing is held).
+    pub fn cup_over_held_centre(&self, point: [f32; 2]) -> [f32; 2] {
+        let shift = self.held.as_ref().map_or(Vector::ZERO, |h| h.offset.translation);
+        [point[0] - shift.x, point[1] - shift.y]
+    }
+
     /// Places the held block with the cup above `(x, y)`, descending towards
     /// height `z` plus the block's extent below the cup, and stopping earlier
     /// at the first contact; then releases it and settles the scene.

@@ -5,7 +5,7 @@ use burn::module::{ModuleMapper, Param};
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use dqrm_shared::camera::Resolution;
-use dqrm_shared::env::{Env, EnvConfig};
+use dqrm_shared::env::{Env, EnvConfig, PlaceAnchor};
 use dqrm_shared::episode::{rollout, Source};
 use dqrm_shared::net::checkpoint::{self, CheckpointError, CheckpointMeta};
 use dqrm_shared::net::{FcnConfig, InputSpec, PickPlaceNet};
@@ -96,9 +96,19 @@ fn corrupt_or_mismatched_checkpoints_are_clear_errors() {
 fn the_description_holds_the_whole_policy_and_version_1_needs_its_rm() {
     let (net, spec, config, _) = setup();
     let policy = policy(spec, true);
-    let (meta, _) = checkpoint::save(&net, &policy, config, 5, 2, 16);
+    let (meta, _) = checkpoint::save(&net, &policy, config.clone(), 5, 2, 16);
     let read = CheckpointMeta::from_json(&meta.to_json()).expect("parses");
     assert_eq!(read.policy(None).expect("complete"), policy);
+    assert!(!meta.to_json().contains("\"place\":"), "the paper's primitive is written as before");
+    // The block anchor is kept, and the policy refuses scenes placing by the cup.
+    let block = policy.clone().with_place(PlaceAnchor::Block);
+    let (meta, _) = checkpoint::save(&net, &block, config, 5, 2, 16);
+    let read = CheckpointMeta::from_json(&meta.to_json()).expect("parses").policy(None).expect("complete");
+    assert_eq!(read, block);
+    assert_eq!(read.env_config().place, PlaceAnchor::Block);
+    let why = read.mismatch(&policy.env_config()).expect("a cup scene is not the policy's");
+    assert!(why.contains("block") && why.contains("cup"), "{why}");
+    assert_eq!(read.mismatch(&read.env_config()), None);
     // A version 1 description (the shipped stacking run's until 2026-12-17):
     // no RM, no masking, no stride; the reader passes the RM and masking its
     // folder had, and the network has stride 1.

@@ -1,7 +1,7 @@
 //! The episode format: round trips, files written by earlier versions, and
 //! clear errors for malformed records.
 
-use dqrm_shared::env::{Env, EnvConfig};
+use dqrm_shared::env::{Env, EnvConfig, PlaceAnchor};
 use dqrm_shared::episode::{parse_episode, parse_jsonl, replay, rollout, to_jsonl, EpisodeError, Source};
 use dqrm_shared::task::{OracleOrder, TaskKind};
 use dqrm_shared::world::PhysicsConfig;
@@ -46,6 +46,24 @@ fn replaying_a_saved_demonstration_reaches_its_recorded_final_features() {
     let reread = parse_episode(&e.to_json_line()).expect("parses");
     let env = replay(&reread, PhysicsConfig::default()).expect("replays");
     assert_eq!(Some(env.features()), e.steps.last().map(|s| s.features));
+}
+
+/// The paper's place primitive is written as before (no `place` key); the
+/// block anchor is written, read back, and replays with that primitive.
+#[test]
+fn the_place_anchor_is_written_only_when_not_the_cup() {
+    let cup = demo(TaskKind::Kitting, 5);
+    assert!(!cup.to_json_line().contains("\"place\":"));
+    let mut env = Env::new(EnvConfig::paper(TaskKind::Kitting).with_place(PlaceAnchor::Block), 5);
+    let mut oracle = (TaskKind::Kitting.spec().oracle)(OracleOrder::Arbitrary, 5);
+    let block = rollout(&mut env, oracle.as_mut(), 5, Source::Oracle { order: OracleOrder::Arbitrary });
+    assert!(block.success);
+    let line = block.to_json_line();
+    assert!(line.contains("\"place\":\"block\""), "{line}");
+    let reread = parse_episode(&line).expect("parses");
+    assert_eq!(reread.place, PlaceAnchor::Block);
+    let replayed = replay(&reread, PhysicsConfig::default()).expect("replays with the block anchor");
+    assert_eq!(replayed.config().place, PlaceAnchor::Block);
 }
 
 #[test]

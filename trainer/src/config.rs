@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use dqrm_shared::camera::Resolution;
-use dqrm_shared::env::PAPER_HORIZON;
+use dqrm_shared::env::{PlaceAnchor, PAPER_HORIZON};
 use dqrm_shared::net::NetPreset;
 use dqrm_shared::rm::{RewardScheme, PAPER_GAMMA};
 use dqrm_shared::task::{OracleOrder, TaskKind};
@@ -97,6 +97,15 @@ pub struct TrainConfig {
     /// Camera and network resolution (default: the preset's).
     #[arg(long)]
     pub resolution: Option<Resolution>,
+    /// What a place's pixel puts there: `cup` (the paper) or `block`, the
+    /// held block's centre (the cup comes down shifted by where on the
+    /// block it took hold). The camera never sees a held block, so with
+    /// `cup` an off-centre grasp moves every place after it by an offset
+    /// the networks cannot see (docs/RESULTS.md, "Why kitting fails at
+    /// 320×160").
+    #[arg(long, default_value_t = PlaceAnchor::Cup)]
+    #[serde(default)]
+    pub place: PlaceAnchor,
     /// Episode horizon (the paper: 8).
     #[arg(long, default_value_t = PAPER_HORIZON)]
     pub horizon: u32,

@@ -295,6 +295,39 @@ fn a_run_can_keep_its_demonstrations_out_of_the_buffer() {
     assert!(result.contains("\"batch_steps\": 4"), "{result}");
 }
 
+/// `--place block`: demonstrations record their place primitive, a run
+/// refuses demonstrations of the other one, and its checkpoints and
+/// evaluation episodes carry it.
+#[test]
+fn a_run_places_with_the_primitive_its_demonstrations_used() {
+    let dir = tmp_dir("place-block");
+    let (file, runs) = (dir.join("demos.jsonl"), dir.join("runs"));
+    let (f, r) = (file.to_str().expect("utf-8"), runs.to_str().expect("utf-8"));
+    let out = trainer(&["demos", "--task", "kitting", "--n", "2", "--res", "small", "--place", "block", "--out", f]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = std::fs::read_to_string(&file).expect("demos written");
+    assert_eq!(text.matches("\"place\":\"block\"").count(), 2, "{text}");
+    #[rustfmt::skip]
+    let train = |place: &str| trainer(&[
+        "train", "--task", "kitting", "--demos-from", f, "--place", place, "--base", "4", "--batch-size", "8",
+        "--batch-steps", "2", "--eval-every", "2", "--eval-episodes", "1", "--runs-dir", r,
+    ]);
+    let cup = train("cup");
+    assert!(!cup.status.success());
+    assert!(stderr(&cup).contains("train with --place block"), "{}", stderr(&cup));
+    let block = train("block");
+    assert!(block.status.success(), "{}", stderr(&block));
+    let run =
+        std::fs::read_dir(&runs).expect("runs").flatten().map(|e| e.path()).find(|p| p.join("result.json").exists());
+    let run = run.expect("the block run finished");
+    let meta = std::fs::read_dir(run.join("checkpoints")).expect("checkpoints").flatten().next().expect("one");
+    let meta = std::fs::read_to_string(meta.path().join("checkpoint.json")).expect("checkpoint.json");
+    assert!(meta.contains("\"place\": \"block\""), "{meta}");
+    let episodes = std::fs::read_dir(run.join("episodes")).expect("episodes").flatten().next().expect("one");
+    let episodes = std::fs::read_to_string(episodes.path()).expect("episodes file");
+    assert!(episodes.contains("\"place\":\"block\""), "{episodes}");
+}
+
 /// A run stopped after any checkpoint and resumed ends bit for bit as the
 /// uninterrupted run: the exploration RNG, the replay buffer (refilled by
 /// replaying the logged episodes; small here, so it wraps), the target

@@ -10,6 +10,7 @@ use burn::tensor::Bytes;
 use serde::{Deserialize, Serialize};
 
 use super::{FcnConfig, InputSpec, PickPlaceNet};
+use crate::env::PlaceAnchor;
 use crate::episode::format_hash;
 use crate::hash::StateHasher;
 use crate::policy::PolicySpec;
@@ -50,6 +51,10 @@ pub struct CheckpointMeta {
     /// before, unless the run's config says otherwise).
     #[serde(default)]
     pub mask_invalid: bool,
+    /// The place primitive it was trained with; written only when it is
+    /// not the paper's cup (read as the cup from every earlier file).
+    #[serde(default, skip_serializing_if = "PlaceAnchor::is_cup")]
+    pub place: PlaceAnchor,
     /// Version 1 only: the RM's file name relative to the run folder
     /// (read, never written).
     #[serde(default, skip_serializing)]
@@ -139,6 +144,7 @@ pub fn save(
         env_steps,
         rm: Some(policy.rm.to_file()),
         mask_invalid: policy.mask_invalid,
+        place: policy.place,
         rm_file: None,
         weights_len: bytes.len() as u64,
         weights_hash: weights_hash(&bytes),
@@ -185,6 +191,7 @@ impl CheckpointMeta {
             (None, None) => return Err(CheckpointError::NoRm),
         };
         PolicySpec::new(self.task, self.scheme, self.input, rm, mask_invalid)
+            .map(|p| p.with_place(self.place))
             .map_err(|e| CheckpointError::Parse(e.to_string()))
     }
 

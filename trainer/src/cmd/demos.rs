@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use dqrm_shared::camera::Resolution;
-use dqrm_shared::env::{EnvConfig, PAPER_HORIZON};
+use dqrm_shared::env::{EnvConfig, PlaceAnchor, PAPER_HORIZON};
 use dqrm_shared::episode::to_jsonl;
 use dqrm_shared::task::{OracleOrder, TaskKind};
 
@@ -30,20 +30,28 @@ pub struct Args {
     /// Episode horizon.
     #[arg(long, default_value_t = PAPER_HORIZON)]
     horizon: u32,
+    /// What a place's pixel puts there: cup (the paper) or block (the held
+    /// block's centre); a run trains on demonstrations of its own `--place`.
+    #[arg(long, default_value_t = PlaceAnchor::Cup)]
+    place: PlaceAnchor,
     /// First training seed; demonstrations never use test seeds.
     #[arg(long, default_value_t = 0)]
     seed_start: u64,
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let config = EnvConfig { horizon: args.horizon, ..EnvConfig::paper(args.task).with_resolution(args.res) };
+    let config = EnvConfig {
+        horizon: args.horizon,
+        ..EnvConfig::paper(args.task).with_resolution(args.res).with_place(args.place)
+    };
     eprintln!(
-        "demos: task={} n={} order={:?} res={} horizon={} seeds from {} -> {}",
+        "demos: task={} n={} order={:?} res={} horizon={} place={} seeds from {} -> {}",
         args.task,
         args.n,
         args.order,
         args.res,
         args.horizon,
+        args.place,
         args.seed_start,
         args.out.display()
     );

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use dqrm_shared::action::Action;
-use dqrm_shared::env::{Env, EnvConfig};
+use dqrm_shared::env::Env;
 use dqrm_shared::seeds::test_seed;
 
 use crate::image::{encode_rgb, grid, heat_rgb, range};
@@ -34,7 +34,7 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let checkpoint = CheckpointDir::resolve(&args.checkpoint)?;
     let agent = Agent::load(&checkpoint, burn::prelude::Device::flex())?;
-    let env_config = EnvConfig::paper(agent.spec.task).with_resolution(agent.spec.input.resolution);
+    let env_config = agent.spec.env_config();
     let mut env = Env::new(env_config, test_seed(args.seed));
     for _ in 0..args.steps {
         if env.is_done() {

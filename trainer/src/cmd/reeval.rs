@@ -14,7 +14,6 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use burn::prelude::Device;
-use dqrm_shared::env::EnvConfig;
 use dqrm_shared::metrics::{At, EvalMetrics, Event, MetricRecord};
 
 use crate::rundir::checkpoints::Listed;
@@ -82,7 +81,7 @@ fn reevaluate(
 ) -> Result<()> {
     let checkpoint = run.checkpoint(&listed.name);
     let agent = Agent { labels, ..Agent::load(&checkpoint, device.clone())? };
-    let env_config = EnvConfig::paper(agent.spec.task).with_resolution(agent.spec.input.resolution);
+    let env_config = agent.spec.env_config();
     let (result, _) = evaluate(&agent, env_config, seeds.range(), &listed.name);
     let m = &listed.meta;
     let at = At { batch_step: m.batch_steps, episode: m.episodes, env_steps: m.env_steps, wall_s: 0.0 };

@@ -3,7 +3,6 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
-use dqrm_shared::env::EnvConfig;
 
 use crate::config::TrainConfig;
 use crate::rundir::{CheckpointDir, RunDir};
@@ -113,7 +112,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         false => CheckpointDir::resolve(&args.checkpoint)?,
     };
     let agent = Agent::load(&checkpoint, select_device(&args.device)?)?;
-    let env_config = EnvConfig::paper(agent.spec.task).with_resolution(agent.spec.input.resolution);
+    let env_config = agent.spec.env_config();
     let seeds = args.first_seed..args.first_seed + args.episodes;
     let (result, episodes) = evaluate(&agent, env_config, seeds, &checkpoint.name());
     if let Some(out) = &args.out {

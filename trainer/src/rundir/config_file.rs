@@ -25,8 +25,9 @@ pub const CONFIG_FORMAT: &str = "dqrm-run-config";
 /// `buffer_demos` (none: every demonstration in the buffer, the same);
 /// version 8 `demo_margin_radius` (0: the demonstrated pixel alone, the
 /// same) and `stem` (none: the base width, the same); version 9
-/// `leaky_relu` (none: ReLUs, the same).
-pub const CONFIG_VERSION: u32 = 9;
+/// `leaky_relu` (none: ReLUs, the same); version 10 `place` (the cup,
+/// the same).
+pub const CONFIG_VERSION: u32 = 10;
 
 /// Fields whose command-line default is not what a trainer of an earlier
 /// version did when a file lacks them: (field, the version whose default
@@ -104,6 +105,7 @@ pub fn write(path: &Path, config: &TrainConfig) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use dqrm_shared::env::PlaceAnchor;
     use dqrm_shared::task::TaskKind;
 
     #[test]
@@ -112,7 +114,7 @@ mod tests {
         config.seed = 7;
         config.skips = Some(false);
         let text = to_json(&config);
-        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 9"));
+        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 10"));
         assert_eq!(from_json(&text).expect("today's file"), config);
         // Version 1, before `skips` existed.
         let v1 = r#"{"task": "stack", "variant": "dqn_rs", "seed": 3, "lr": 0.001}"#;
@@ -152,13 +154,17 @@ mod tests {
         let v8 = r#"{"format": "dqrm-run-config", "version": 8, "task": "kitting", "stem": 32}"#;
         let read = from_json(v8).expect("a version 8 file");
         assert_eq!((read.stem, read.leaky_relu), (Some(32), None));
+        // Version 10's from a version 9 file: the paper's cup places.
+        let v9 = r#"{"format": "dqrm-run-config", "version": 9, "task": "kitting", "leaky_relu": 0.1}"#;
+        let read = from_json(v9).expect("a version 9 file");
+        assert_eq!((read.leaky_relu, read.place), (Some(0.1), PlaceAnchor::Cup));
     }
 
     #[test]
     fn foreign_newer_or_unknown_configs_are_clear_errors() {
         let err = |text: &str| format!("{:#}", from_json(text).expect_err("refused"));
         assert!(err(r#"{"format":"other","task":"stack"}"#).contains("is not \"dqrm-run-config\""));
-        assert!(err(r#"{"version":10,"task":"stack"}"#).contains("newer than this trainer"));
+        assert!(err(r#"{"version":11,"task":"stack"}"#).contains("newer than this trainer"));
         assert!(err(r#"{"task":"stack","warp_drive":true}"#).contains("warp_drive"));
         assert!(err(r#"{"seed":1}"#).contains("no task"));
     }

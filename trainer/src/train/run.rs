@@ -60,7 +60,10 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
     config.validate().map_err(anyhow::Error::msg)?;
     let started = Instant::now();
     let res = config.resolution();
-    let env_config = EnvConfig { horizon: config.horizon, ..EnvConfig::paper(config.task).with_resolution(res) };
+    let env_config = EnvConfig {
+        horizon: config.horizon,
+        ..EnvConfig::paper(config.task).with_resolution(res).with_place(config.place)
+    };
 
     // Demonstrations and the reward machine built from them.
     let demos = load_demos(config, env_config)?;
@@ -79,7 +82,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
         held_channel: config.held_channel(),
         rm_states: if config.variant.sees_rm_state() { rm.len() } else { 0 },
     };
-    let spec = PolicySpec::new(config.task, config.variant, input, rm, config.mask_invalid)?;
+    let spec = PolicySpec::new(config.task, config.variant, input, rm, config.mask_invalid)?.with_place(config.place);
     let net_config = config.fcn(input.channels());
     let mut net = fixed_bias(PickPlaceNet::new(&net_config, &train_device), config.initial_q);
     let mut optimizer = crate::train::adam::optimizer();
@@ -399,6 +402,15 @@ fn load_demos(config: &TrainConfig, env_config: EnvConfig) -> Result<Vec<Episode
                 bail!(
                     "{} was recorded at {}, the run trains at {}: regenerate it with --res {} or train with --resolution {}",
                     path.display(), e.resolution, env_config.resolution, env_config.resolution, e.resolution
+                );
+            }
+            if e.place != env_config.place {
+                bail!(
+                    "{} was recorded placing with the {}, the run places with the {}: train with --place {}",
+                    path.display(),
+                    e.place,
+                    env_config.place,
+                    e.place
                 );
             }
             if e.success {
