@@ -21,6 +21,8 @@ pub struct Grasp {
     /// What the place that released the block did with it; `None` when the
     /// episode ended with the block still held.
     pub landing: Option<Landing>,
+    /// Index of that place's step.
+    pub place_step: Option<usize>,
 }
 
 impl Grasp {
@@ -59,12 +61,19 @@ pub fn grasps(episode: &Episode, physics: PhysicsConfig) -> Result<Vec<Grasp>, R
                 // the one the cup found.
                 let cup = resolution.world_xy_from_pixel(s.action.u, s.action.v);
                 let c = env.world().block(*block).centre;
-                out.push(Grasp { step: i, block: *block, offset: [cup.x - c[0], cup.y - c[1]], landing: None });
+                out.push(Grasp {
+                    step: i,
+                    block: *block,
+                    offset: [cup.x - c[0], cup.y - c[1]],
+                    landing: None,
+                    place_step: None,
+                });
             }
             (Primitive::Place, Outcome::Placed { block, .. }) => {
                 let seen = features.0 & block_propositions(&env, *block).0 != 0;
                 if let Some(g) = out.iter_mut().rev().find(|g| g.block == *block && g.landing.is_none()) {
                     g.landing = Some(if seen { Landing::Seen } else { Landing::Nowhere });
+                    g.place_step = Some(i);
                 }
             }
             _ => {}

@@ -1,13 +1,16 @@
 //! `trainer grasps`: how far from its block's centre every pick of some
 //! episodes took hold, and how often the place after it left the block where
-//! no proposition sees it ([`dqrm_shared::grasp`]). The camera does not see
-//! a held block, so a policy that grasps off-centre places blind to it.
+//! no proposition sees it ([`dqrm_shared::grasp`]), and how the failed ones
+//! left the reward machine's states. The camera does not see a held block,
+//! so a policy that grasps off-centre places blind to it.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
+use dqrm_shared::episode::Episode;
 use dqrm_shared::grasp::{grasps, Grasp, Landing};
-use dqrm_shared::world::PhysicsConfig;
+use dqrm_shared::world::{Outcome, PhysicsConfig};
 
 use crate::files::{episode_files, read_episodes};
 use crate::progress::bar;
@@ -37,12 +40,17 @@ pub fn run(args: Args) -> Result<()> {
     );
     println!("|---|---|---|---|---|---|---|");
     let mut all: Vec<Grasp> = vec![];
+    let mut endings: BTreeMap<Ending, usize> = BTreeMap::new();
     for file in &files {
         let episodes = read_episodes(file)?;
         let mut gs = vec![];
         for (i, e) in episodes.iter().enumerate() {
             let replayed = grasps(e, PhysicsConfig::default());
-            gs.extend(replayed.map_err(|err| anyhow::anyhow!("{} episode {i}: {err}", file.display()))?);
+            let replayed = replayed.map_err(|err| anyhow::anyhow!("{} episode {i}: {err}", file.display()))?;
+            if !e.success {
+                *endings.entry(ending(e, &replayed)).or_default() += 1;
+            }
+            gs.extend(replayed);
         }
         let successes = episodes.iter().filter(|e| e.success).count();
         let name = file.file_stem().unwrap_or_default().to_string_lossy();
@@ -62,7 +70,73 @@ pub fn run(args: Args) -> Result<()> {
         let label = if hi.is_finite() { format!("{lo}–{hi} mm") } else { format!("{lo} mm and more") };
         println!("| {label} | {placed} | {} |", share(nowhere, placed));
     }
+    let failed = endings.values().sum();
+    println!("\n| how the {failed} failed episodes left the reward machine's states | episodes |");
+    println!("|---|---|");
+    for (e, n) in &endings {
+        println!("| {} | {} |", e.describe(), share(*n, failed));
+    }
     Ok(())
+}
+
+/// How a failed episode went wrong: the first step whose recorded RM state
+/// is none of the machine's (the abstract state left every demonstrated
+/// path), or none such.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Ending {
+    /// A place left its block where no proposition of it holds (a rim, a wall).
+    LandedNowhere,
+    /// A place put its block somewhere no demonstration did (a wrong plate,
+    /// the wrong block below).
+    PlacedOffPath,
+    /// A pick took a block no demonstration took then.
+    PickedOffPath,
+    /// Another step left the RM's states.
+    OtherStep,
+    /// Every state stayed the RM's (or the last step left them with a
+    /// place that landed its block somewhere): the horizon ran out first.
+    OutOfSteps,
+    /// The episode records no RM states (an oracle's or a person's).
+    Unrecorded,
+}
+
+impl Ending {
+    fn describe(self) -> &'static str {
+        match self {
+            Self::LandedNowhere => "a place landed its block nowhere (a rim, a wall)",
+            Self::PlacedOffPath => "a place off the demonstrated paths (a wrong plate or block)",
+            Self::PickedOffPath => "a pick off the demonstrated paths (the wrong block)",
+            Self::OtherStep => "another step left them",
+            Self::OutOfSteps => "never left them: out of steps",
+            Self::Unrecorded => "no RM states recorded",
+        }
+    }
+}
+
+/// [`Ending`] of a failed `episode`, given its replayed grasps. A step's
+/// record holds the RM state it started in, so the step that left the
+/// machine's states is the one before the first record without one; the
+/// last step can only be judged by where its place landed.
+fn ending(episode: &Episode, grasps: &[Grasp]) -> Ending {
+    let steps = &episode.steps;
+    if steps.iter().all(|s| s.rm_state.is_none()) {
+        return Ending::Unrecorded;
+    }
+    let landed_nowhere =
+        |i: usize| grasps.iter().any(|g| g.place_step == Some(i) && g.landing == Some(Landing::Nowhere));
+    let Some(first_off) = steps.iter().position(|s| s.rm_state.is_none()) else {
+        let last = steps.len() - 1;
+        return if landed_nowhere(last) { Ending::LandedNowhere } else { Ending::OutOfSteps };
+    };
+    let Some(left) = first_off.checked_sub(1) else {
+        return Ending::OtherStep;
+    };
+    match steps[left].outcome {
+        Outcome::Picked { .. } => Ending::PickedOffPath,
+        Outcome::Placed { .. } if landed_nowhere(left) => Ending::LandedNowhere,
+        Outcome::Placed { .. } => Ending::PlacedOffPath,
+        _ => Ending::OtherStep,
+    }
 }
 
 /// Mean distance, share of far grasps and share of placed blocks that
@@ -117,5 +191,35 @@ mod tests {
         let names: Vec<_> = files.iter().map(|f| f.to_string_lossy().into_owned()).collect();
         assert_eq!(names, ["eval-step-20.jsonl", "eval-step-100.jsonl", "eval-step-1000.jsonl"]);
         assert_eq!(trailing_number(Path::new("demos.jsonl")), None);
+    }
+
+    /// The first step whose record has no RM state was started off the
+    /// machine's states; the step before it left them.
+    #[test]
+    fn a_failed_episode_ends_by_the_step_that_left_the_rm() {
+        use dqrm_shared::env::{Env, EnvConfig};
+        use dqrm_shared::episode::{rollout, Source};
+        use dqrm_shared::task::{OracleOrder, TaskKind};
+        let order = OracleOrder::Fixed;
+        let mut env = Env::new(EnvConfig::paper(TaskKind::Kitting), 4);
+        let mut oracle = (TaskKind::Kitting.spec().oracle)(order, 4);
+        let mut episode = rollout(&mut env, oracle.as_mut(), 4, Source::Oracle { order });
+        assert!(matches!(episode.steps[1].outcome, Outcome::Placed { .. }));
+        let placed =
+            |landing| Grasp { step: 0, block: 0, offset: [0.0; 2], landing: Some(landing), place_step: Some(1) };
+        assert_eq!(ending(&episode, &[]), Ending::Unrecorded);
+        let off_from = |episode: &mut Episode, k: usize| {
+            for (i, s) in episode.steps.iter_mut().enumerate() {
+                s.rm_state = (i < k).then_some(i as u32);
+            }
+        };
+        let n = episode.steps.len();
+        off_from(&mut episode, n);
+        assert_eq!(ending(&episode, &[]), Ending::OutOfSteps);
+        off_from(&mut episode, 2);
+        assert_eq!(ending(&episode, &[placed(Landing::Nowhere)]), Ending::LandedNowhere);
+        assert_eq!(ending(&episode, &[placed(Landing::Seen)]), Ending::PlacedOffPath);
+        off_from(&mut episode, 3);
+        assert_eq!(ending(&episode, &[placed(Landing::Seen)]), Ending::PickedOffPath);
     }
 }
