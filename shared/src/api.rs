@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::action::Action;
 use crate::camera::Resolution;
-use crate::env::PAPER_HORIZON;
+use crate::env::{PlaceAnchor, PAPER_HORIZON};
 use crate::episode::Episode;
 use crate::metrics::MetricRecord;
 use crate::rm::RewardScheme;
@@ -308,6 +308,9 @@ pub struct DemoUpload {
     pub resolution: Resolution,
     #[serde(default = "paper_horizon")]
     pub horizon: u32,
+    /// The place primitive of the scene (absent: the paper's cup).
+    #[serde(default, skip_serializing_if = "PlaceAnchor::is_cup")]
+    pub place: PlaceAnchor,
     pub actions: Vec<Action>,
 }
 

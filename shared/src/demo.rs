@@ -6,7 +6,7 @@
 
 use crate::api::DemoUpload;
 use crate::camera::Resolution;
-use crate::env::{Env, EnvConfig, PlaceAnchor};
+use crate::env::{Env, EnvConfig};
 use crate::episode::{check_bounds, format_hash, BoundsError, Episode, EpisodeStep, Source};
 use crate::hash::StateHasher;
 use crate::seeds::{is_test_seed, MAX_SEED, TEST_SEED_START};
@@ -43,13 +43,12 @@ pub enum DemoError {
 /// returns the recorded episode (source: human).
 pub fn record(upload: &DemoUpload, physics: PhysicsConfig) -> Result<Episode, DemoError> {
     check_values(upload)?;
-    // The lab's scenes place with the cup, the paper's primitive.
     let config = EnvConfig {
         task: upload.task,
         resolution: upload.resolution,
         horizon: upload.horizon,
         physics,
-        place: PlaceAnchor::Cup,
+        place: upload.place,
     };
     let mut env = Env::new(config, upload.seed);
     let mut episode = Episode::start(&env, Source::Human);

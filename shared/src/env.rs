@@ -30,8 +30,9 @@ pub enum PlaceAnchor {
     #[default]
     Cup,
     /// The held block's centre goes over the pixel: the cup comes down
-    /// shifted by where on the block it took hold, which a robot knows from
-    /// its own pick (the pick pixel against the block it saw there).
+    /// shifted by where on the block it took hold. The world uses the exact
+    /// offset; a robot would estimate it from its own pick (the pick pixel
+    /// against the block it saw there in the depth image).
     Block,
 }
 

@@ -17,8 +17,20 @@ use crate::world::{Outcome, PhysicsConfig};
 
 /// The `format` field of every episode record.
 pub const EPISODE_FORMAT: &str = "dqrm-episode";
-/// The current version; readers accept every version up to it.
-pub const EPISODE_VERSION: u32 = 1;
+/// The current version; readers accept every version up to it. Version 2
+/// added `place`; a record is written as version 1 unless it places by the
+/// block, so that every other file reads in older builds as before and an
+/// older build refuses a block one with the version message.
+pub const EPISODE_VERSION: u32 = 2;
+
+/// The version a record of an episode placing by `place` is written as.
+fn episode_version(place: PlaceAnchor) -> u32 {
+    if place.is_cup() {
+        1
+    } else {
+        EPISODE_VERSION
+    }
+}
 
 /// Who produced an episode.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -110,7 +122,7 @@ impl Episode {
         let config = env.config();
         Self {
             format: EPISODE_FORMAT.to_string(),
-            version: EPISODE_VERSION,
+            version: episode_version(config.place),
             task: config.task,
             seed: env.seed(),
             resolution: config.resolution,

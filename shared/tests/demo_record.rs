@@ -24,6 +24,7 @@ fn upload_of(episode: &Episode) -> DemoUpload {
         seed: episode.seed,
         resolution: episode.resolution,
         horizon: episode.horizon,
+        place: episode.place,
         actions: episode.actions().collect(),
     }
 }

@@ -61,7 +61,7 @@ fn the_place_anchor_is_written_only_when_not_the_cup() {
     let line = block.to_json_line();
     assert!(line.contains("\"place\":\"block\""), "{line}");
     let reread = parse_episode(&line).expect("parses");
-    assert_eq!(reread.place, PlaceAnchor::Block);
+    assert_eq!((reread.place, reread.version, cup.version), (PlaceAnchor::Block, 2, 1));
     let replayed = replay(&reread, PhysicsConfig::default()).expect("replays with the block anchor");
     assert_eq!(replayed.config().place, PlaceAnchor::Block);
 }

@@ -302,24 +302,22 @@ fn a_run_can_keep_its_demonstrations_out_of_the_buffer() {
 fn a_run_places_with_the_primitive_its_demonstrations_used() {
     let dir = tmp_dir("place-block");
     let (file, runs) = (dir.join("demos.jsonl"), dir.join("runs"));
-    let (f, r) = (file.to_str().expect("utf-8"), runs.to_str().expect("utf-8"));
+    let f = file.to_str().expect("utf-8");
     let out = trainer(&["demos", "--task", "kitting", "--n", "2", "--res", "small", "--place", "block", "--out", f]);
     assert!(out.status.success(), "{}", stderr(&out));
     let text = std::fs::read_to_string(&file).expect("demos written");
     assert_eq!(text.matches("\"place\":\"block\"").count(), 2, "{text}");
     #[rustfmt::skip]
-    let train = |place: &str| trainer(&[
+    let train = |place: &str, runs: &Path| trainer(&[
         "train", "--task", "kitting", "--demos-from", f, "--place", place, "--base", "4", "--batch-size", "8",
-        "--batch-steps", "2", "--eval-every", "2", "--eval-episodes", "1", "--runs-dir", r,
+        "--batch-steps", "2", "--eval-every", "2", "--eval-episodes", "1", "--runs-dir", runs.to_str().expect("utf-8"),
     ]);
-    let cup = train("cup");
+    let cup = train("cup", &dir.join("refused"));
     assert!(!cup.status.success());
     assert!(stderr(&cup).contains("train with --place block"), "{}", stderr(&cup));
-    let block = train("block");
+    let block = train("block", &runs);
     assert!(block.status.success(), "{}", stderr(&block));
-    let run =
-        std::fs::read_dir(&runs).expect("runs").flatten().map(|e| e.path()).find(|p| p.join("result.json").exists());
-    let run = run.expect("the block run finished");
+    let run = the_run(&runs);
     let meta = std::fs::read_dir(run.join("checkpoints")).expect("checkpoints").flatten().next().expect("one");
     let meta = std::fs::read_to_string(meta.path().join("checkpoint.json")).expect("checkpoint.json");
     assert!(meta.contains("\"place\": \"block\""), "{meta}");

@@ -22,8 +22,14 @@ use dqrm_shared::task::TaskKind;
 const MAX_STREAMS: usize = 32;
 
 fn upload_of(task: TaskKind, resolution: Resolution, horizon: u32, actions: usize) -> Vec<u8> {
-    let upload =
-        DemoUpload { task, seed: 1, resolution, horizon, actions: (0..actions).map(|_| Action::pick(0, 0)).collect() };
+    let upload = DemoUpload {
+        task,
+        seed: 1,
+        resolution,
+        horizon,
+        place: Default::default(),
+        actions: (0..actions).map(|_| Action::pick(0, 0)).collect(),
+    };
     to_json(&upload)
 }
 

@@ -140,9 +140,18 @@ impl App {
         }
     }
 
-    /// A fresh live scene.
+    /// A fresh live scene; it places as the loaded policy was trained to
+    /// when the policy is for this task and camera (else the paper's cup).
     pub fn go_live(&mut self, task: TaskKind, resolution: Resolution, seed: u64) {
-        self.timeline = Timeline::new(EnvConfig::paper(task).with_resolution(resolution), seed);
+        let mut config = EnvConfig::paper(task).with_resolution(resolution);
+        if let Some(p) = self.policy.as_ref().filter(|p| p.spec.task == task && p.spec.input.resolution == resolution) {
+            config = config.with_place(p.spec.place);
+        }
+        self.go_live_in(config, seed);
+    }
+
+    fn go_live_in(&mut self, config: EnvConfig, seed: u64) {
+        self.timeline = Timeline::new(config, seed);
         self.mode = Mode::Live;
         self.stop();
     }
@@ -156,7 +165,8 @@ impl App {
 
     /// A shared link's state, replayed live.
     pub fn open_shared(&mut self, shared: &SharedState) -> Result<(), TimelineError> {
-        self.go_live(shared.task, shared.resolution, shared.seed);
+        let config = EnvConfig::paper(shared.task).with_resolution(shared.resolution).with_place(shared.place);
+        self.go_live_in(config, shared.seed);
         for &a in &shared.actions {
             self.timeline.act(a)?;
         }
@@ -169,6 +179,7 @@ impl App {
             task: config.task,
             seed: self.timeline.seed(),
             resolution: config.resolution,
+            place: config.place,
             actions: self.timeline.actions(),
         }
     }
@@ -294,15 +305,17 @@ impl App {
     }
 
     /// Makes `policy` the page's; a live scene it was not trained on is
-    /// replaced by one it knows (its task at its resolution, same seed).
+    /// replaced by one it knows (its task at its resolution with its place
+    /// primitive, same seed).
     pub fn set_policy(&mut self, policy: LoadedPolicy) {
-        if policy.mismatch(&self.timeline.config()).is_some() && self.is_live() {
-            let seed = self.timeline.seed();
-            self.go_live(policy.spec.task, policy.spec.input.resolution, seed);
-        }
+        let replace = policy.mismatch(&self.timeline.config()).is_some() && self.is_live();
+        let (task, resolution, seed) = (policy.spec.task, policy.spec.input.resolution, self.timeline.seed());
         self.heat = None;
         self.heat_note = None;
         self.policy = Some(policy);
+        if replace {
+            self.go_live(task, resolution, seed);
+        }
     }
 
     /// Playback between frames: once the arm has stopped, the timeline

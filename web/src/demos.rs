@@ -19,6 +19,7 @@ impl App {
                 seed: self.timeline.seed(),
                 resolution: config.resolution,
                 horizon: config.horizon,
+                place: config.place,
                 actions: self.timeline.actions(),
             }
         })

@@ -1,9 +1,12 @@
-//! A state shared by URL: the task, seed, resolution and the actions taken,
-//! in the page's fragment (`#task=stack&seed=3&res=64x32&a=p12.20,l30.6`).
+//! A state shared by URL: the task, seed, resolution, place primitive (when
+//! not the paper's cup) and the actions taken, in the page's fragment
+//! (`#task=stack&seed=3&res=64x32&a=p12.20,l30.6`; `&place=block` before
+//! `a` when the scene places by the block).
 //! Opening the link replays the actions in the browser's own world.
 
 use dqrm_shared::action::{Action, Primitive};
 use dqrm_shared::camera::Resolution;
+use dqrm_shared::env::PlaceAnchor;
 use dqrm_shared::task::TaskKind;
 
 /// What a link holds.
@@ -12,6 +15,7 @@ pub struct SharedState {
     pub task: TaskKind,
     pub seed: u64,
     pub resolution: Resolution,
+    pub place: PlaceAnchor,
     pub actions: Vec<Action>,
 }
 
@@ -32,7 +36,8 @@ impl SharedState {
             .iter()
             .map(|a| format!("{}{}.{}", if a.primitive == Primitive::Pick { 'p' } else { 'l' }, a.u, a.v))
             .collect();
-        format!("task={}&seed={}&res={}&a={}", self.task.name(), self.seed, self.resolution, actions.join(","))
+        let place = if self.place.is_cup() { String::new() } else { format!("&place={}", self.place) };
+        format!("task={}&seed={}&res={}{place}&a={}", self.task.name(), self.seed, self.resolution, actions.join(","))
     }
 
     /// Parses a fragment (with or without `#`).
@@ -56,13 +61,17 @@ impl SharedState {
         let res_s = get("res")?;
         let resolution =
             res_s.parse().map_err(|e: dqrm_shared::camera::ResolutionError| invalid("res", res_s, e.to_string()))?;
+        let place = match get("place") {
+            Ok(s) => s.parse().map_err(|why| invalid("place", s, why))?,
+            Err(_) => PlaceAnchor::Cup,
+        };
         let actions_s = get("a").unwrap_or("");
         let actions = actions_s
             .split(',')
             .filter(|s| !s.is_empty())
             .map(|s| parse_action(s).ok_or_else(|| invalid("action", s, "expected p<u>.<v> or l<u>.<v>".into())))
             .collect::<Result<_, _>>()?;
-        Ok(Self { task, seed, resolution, actions })
+        Ok(Self { task, seed, resolution, place, actions })
     }
 }
 
@@ -86,11 +95,16 @@ mod tests {
             task: TaskKind::Kitting,
             seed: 42,
             resolution: Resolution::SMALL,
+            place: PlaceAnchor::Cup,
             actions: vec![Action::pick(12, 20), Action::place(30, 6)],
         };
         let f = state.to_fragment();
         assert_eq!(f, "task=kitting&seed=42&res=64x32&a=p12.20,l30.6");
-        assert_eq!(SharedState::from_fragment(&format!("#{f}")), Ok(state));
+        assert_eq!(SharedState::from_fragment(&format!("#{f}")), Ok(state.clone()));
+        let block = SharedState { place: PlaceAnchor::Block, ..state };
+        let f = block.to_fragment();
+        assert_eq!(f, "task=kitting&seed=42&res=64x32&place=block&a=p12.20,l30.6");
+        assert_eq!(SharedState::from_fragment(&f), Ok(block));
     }
 
     #[test]
@@ -102,6 +116,8 @@ mod tests {
         assert!(e.to_string().contains("p<u>.<v>"), "{e}");
         let e = SharedState::from_fragment("task=stack&seed=1&res=63x32").expect_err("bad resolution");
         assert!(matches!(e, ShareError::Invalid { field: "res", .. }));
+        let e = SharedState::from_fragment("task=stack&seed=1&res=64x32&place=gripper").expect_err("bad place");
+        assert!(e.to_string().contains("known: cup"), "{e}");
         let empty = SharedState::from_fragment("task=stack&seed=1&res=64x32&a=").expect("no actions");
         assert!(empty.actions.is_empty());
     }

@@ -23,8 +23,11 @@ pub const CHECKPOINT_FORMAT: &str = "dqrm-checkpoint";
 /// The current version; readers accept every version up to it. Version 2
 /// holds the whole policy description (the RM and `mask_invalid`); a
 /// version 1 description found its RM in an `rm.json` beside it or in its
-/// run folder, and `mask_invalid` in the run's config.
-pub const CHECKPOINT_VERSION: u32 = 2;
+/// run folder, and `mask_invalid` in the run's config. Version 3 added
+/// `place`, and is written only when the policy places by the block (an
+/// older build refuses it with the version message; every other
+/// description is written as version 2, as before).
+pub const CHECKPOINT_VERSION: u32 = 3;
 /// File names inside a checkpoint folder.
 pub const META_FILE: &str = "checkpoint.json";
 pub const WEIGHTS_FILE: &str = "model.bpk";
@@ -134,7 +137,7 @@ pub fn save(
     let bytes = weights_bytes(net);
     let meta = CheckpointMeta {
         format: CHECKPOINT_FORMAT.into(),
-        version: CHECKPOINT_VERSION,
+        version: if policy.place.is_cup() { 2 } else { CHECKPOINT_VERSION },
         task: policy.task,
         scheme: policy.scheme,
         input: policy.input,

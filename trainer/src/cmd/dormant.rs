@@ -68,7 +68,7 @@ pub fn run(args: Args) -> Result<()> {
     println!("| state | RM state | held | pick: first layer dead | pick: dead | pick: dormant | place: first layer dead | place: dead | place: dormant |");
     println!("|---|---|---|---|---|---|---|---|---|");
     let mut state = 0;
-    oracle_episode(task, res, args.seed, |env| {
+    oracle_episode(agent.spec.env_config(), args.seed, |env| {
         let u = agent.rm_state(env);
         let input = agent.spec.input(&env.frame().rgb, env.held_colour(), u);
         let x = input_tensor(input, 1, shape, &agent.device);

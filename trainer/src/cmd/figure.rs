@@ -6,10 +6,9 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use dqrm_shared::camera::Resolution;
 use dqrm_shared::env::{Env, EnvConfig};
 use dqrm_shared::seeds::test_seed;
-use dqrm_shared::task::{OracleOrder, TaskKind};
+use dqrm_shared::task::OracleOrder;
 
 use crate::image::{encode_rgb, grid, heat_rgb, range};
 use crate::rundir::CheckpointDir;
@@ -32,7 +31,7 @@ enum Figure {
 #[derive(clap::Args)]
 struct HeatmapArgs {
     /// Checkpoint folders or run folders (their latest checkpoint), one
-    /// pair of columns each, in this order; same task and resolution.
+    /// pair of columns each, in this order; same task, resolution and place primitive.
     #[arg(long, required = true, num_args = 1..)]
     checkpoints: Vec<PathBuf>,
     /// Test seed index of the episode's scene.
@@ -52,12 +51,13 @@ pub fn run(args: Args) -> Result<()> {
     }
 }
 
-/// Calls `visit` at every state of the oracle's episode on test seed
-/// `seed` (index), from the first to the last before the goal.
-pub fn oracle_episode(task: TaskKind, res: Resolution, seed: u64, mut visit: impl FnMut(&Env)) -> Result<()> {
+/// Calls `visit` at every state of the oracle's episode in `config`'s
+/// scenes on test seed `seed` (index), from the first to the last before
+/// the goal.
+pub fn oracle_episode(config: EnvConfig, seed: u64, mut visit: impl FnMut(&Env)) -> Result<()> {
     let test = test_seed(seed);
-    let mut env = Env::new(EnvConfig::paper(task).with_resolution(res), test);
-    let mut oracle = (task.spec().oracle)(OracleOrder::Fixed, test);
+    let mut env = Env::new(config, test);
+    let mut oracle = (config.task.spec().oracle)(OracleOrder::Fixed, test);
     while !env.is_done() {
         visit(&env);
         env.step(oracle.act(&env))?;
@@ -73,19 +73,14 @@ fn heatmaps(args: HeatmapArgs) -> Result<()> {
     for path in &args.checkpoints {
         agents.push(Agent::load(&CheckpointDir::resolve(path)?, burn::prelude::Device::flex())?);
     }
-    let (task, res) = (agents[0].spec.task, agents[0].spec.input.resolution);
+    let config = agents[0].spec.env_config();
     for (a, path) in agents.iter().zip(&args.checkpoints) {
-        if (a.spec.task, a.spec.input.resolution) != (task, res) {
-            bail!(
-                "{} is {} at {}; the first checkpoint is {task} at {res}",
-                path.display(),
-                a.spec.task,
-                a.spec.input.resolution
-            );
+        if let Some(why) = a.spec.mismatch(&config) {
+            bail!("{} cannot share the first checkpoint's scenes: {why}", path.display());
         }
     }
     let mut rows = vec![];
-    oracle_episode(task, res, args.seed, |env| {
+    oracle_episode(config, args.seed, |env| {
         let mut row = vec![env.frame().rgb.clone()];
         let mut line = format!("state {}:", rows.len());
         for (agent, path) in agents.iter().zip(&args.checkpoints) {
@@ -101,7 +96,7 @@ fn heatmaps(args: HeatmapArgs) -> Result<()> {
         println!("{line}");
         rows.push(row);
     })?;
-    let (w, h, img) = grid(&rows, (res.width as usize, res.height as usize), 4, args.scale);
+    let (w, h, img) = grid(&rows, (config.resolution.width as usize, config.resolution.height as usize), 4, args.scale);
     crate::files::write_atomic(&args.out, &encode_rgb(w, h, &img)?)?;
     eprintln!(
         "wrote {} ({w}×{h}): {} states × (observation + pick and place of {} checkpoints)",

@@ -93,8 +93,13 @@ enum Ending {
     PickedOffPath,
     /// Another step left the RM's states.
     OtherStep,
-    /// Every state stayed the RM's (or the last step left them with a
-    /// place that landed its block somewhere): the horizon ran out first.
+    /// The first state was none of the RM's.
+    StartedOff,
+    /// No recorded state left the RM's, and the last step's place (if it
+    /// was one) landed its block where some proposition of it holds: the
+    /// horizon ran out first, or the last step left them unrecorded (the
+    /// state after the last step is not recorded; a place that landed
+    /// nowhere there is counted as such).
     OutOfSteps,
     /// The episode records no RM states (an oracle's or a person's).
     Unrecorded,
@@ -107,7 +112,8 @@ impl Ending {
             Self::PlacedOffPath => "a place off the demonstrated paths (a wrong plate or block)",
             Self::PickedOffPath => "a pick off the demonstrated paths (the wrong block)",
             Self::OtherStep => "another step left them",
-            Self::OutOfSteps => "never left them: out of steps",
+            Self::StartedOff => "the first state was none of them",
+            Self::OutOfSteps => "not seen to leave them: out of steps",
             Self::Unrecorded => "no RM states recorded",
         }
     }
@@ -129,7 +135,7 @@ fn ending(episode: &Episode, grasps: &[Grasp]) -> Ending {
         return if landed_nowhere(last) { Ending::LandedNowhere } else { Ending::OutOfSteps };
     };
     let Some(left) = first_off.checked_sub(1) else {
-        return Ending::OtherStep;
+        return Ending::StartedOff;
     };
     match steps[left].outcome {
         Outcome::Picked { .. } => Ending::PickedOffPath,

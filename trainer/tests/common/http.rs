@@ -200,6 +200,7 @@ pub fn oracle_upload(seed: u64) -> Option<DemoUpload> {
         seed,
         resolution: episode.resolution,
         horizon: episode.horizon,
+        place: episode.place,
         actions: episode.actions().collect(),
     })
 }

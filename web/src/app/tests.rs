@@ -95,6 +95,22 @@ fn a_policy_for_another_scene_brings_its_own_and_reads_its_rm() {
     assert_eq!(app.greedy_step(0.0), Err("the heatmaps are still coming".into()));
 }
 
+/// A policy trained placing by the block brings live scenes that place by
+/// the block, and a demonstration clicked in one uploads with it.
+#[test]
+fn a_policy_placing_by_the_block_brings_scenes_that_do() {
+    use dqrm_shared::env::PlaceAnchor;
+    let mut app = App::new(TaskKind::Stack, Resolution::PAPER, 3);
+    let mut policy = shipped_policy();
+    policy.spec = policy.spec.with_place(PlaceAnchor::Block);
+    app.set_policy(policy);
+    assert_eq!(app.timeline.config().place, PlaceAnchor::Block);
+    app.go_live(TaskKind::Stack, Resolution::PAPER, 4);
+    assert_eq!(app.timeline.config().place, PlaceAnchor::Block, "a new seed keeps the policy's primitive");
+    app.go_live(TaskKind::Kitting, Resolution::PAPER, 4);
+    assert_eq!(app.timeline.config().place, PlaceAnchor::Cup, "another task is the paper's");
+}
+
 #[test]
 fn autoplay_acts_greedily_once_the_heatmaps_are_in_and_the_arm_has_stopped() {
     // The shipped policy's scenes are at its resolution, 320×160.
