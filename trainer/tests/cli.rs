@@ -490,7 +490,9 @@ fn figure_heatmaps_draws_a_row_per_state_and_two_columns_per_checkpoint() {
     assert_eq!(png_size(&out), ((5 * w + 4 * 4) * 2, (6 * h + 5 * 4) * 2));
     let mixed = trainer(&["figure", "heatmaps", "--checkpoints", k, s, "--out", o]);
     assert!(
-        !mixed.status.success() && stderr(&mixed).contains("the first checkpoint is kitting"),
+        !mixed.status.success()
+            && stderr(&mixed).contains("trained on stack at")
+            && stderr(&mixed).contains("scene is kitting"),
         "{}",
         stderr(&mixed)
     );
