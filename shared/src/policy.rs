@@ -18,8 +18,9 @@ pub trait Policy {
 /// What a trained policy is, apart from its weights: the task, the reward
 /// scheme (the paper's variant), the input its networks read, the reward
 /// machine that tells it its RM state, whether invalid primitives are
-/// masked, and the place primitive it was trained with. Stored in every checkpoint's description; the trainer's agent
-/// and the browser's policy are this plus a network.
+/// masked, and the place primitive it was trained with. Stored in every
+/// checkpoint's description; the trainer's agent and the browser's policy
+/// are this plus a network.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PolicySpec {
     pub task: TaskKind,

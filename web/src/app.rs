@@ -144,8 +144,11 @@ impl App {
     /// when the policy is for this task and camera (else the paper's cup).
     pub fn go_live(&mut self, task: TaskKind, resolution: Resolution, seed: u64) {
         let mut config = EnvConfig::paper(task).with_resolution(resolution);
-        if let Some(p) = self.policy.as_ref().filter(|p| p.spec.task == task && p.spec.input.resolution == resolution) {
-            config = config.with_place(p.spec.place);
+        if let Some(p) = &self.policy {
+            let theirs = config.with_place(p.spec.place);
+            if p.mismatch(&theirs).is_none() {
+                config = theirs;
+            }
         }
         self.go_live_in(config, seed);
     }
@@ -309,12 +312,12 @@ impl App {
     /// primitive, same seed).
     pub fn set_policy(&mut self, policy: LoadedPolicy) {
         let replace = policy.mismatch(&self.timeline.config()).is_some() && self.is_live();
-        let (task, resolution, seed) = (policy.spec.task, policy.spec.input.resolution, self.timeline.seed());
+        let (scene, seed) = (policy.spec.env_config(), self.timeline.seed());
         self.heat = None;
         self.heat_note = None;
         self.policy = Some(policy);
         if replace {
-            self.go_live(task, resolution, seed);
+            self.go_live_in(scene, seed);
         }
     }
 

@@ -96,7 +96,7 @@ fn a_policy_for_another_scene_brings_its_own_and_reads_its_rm() {
 }
 
 /// A policy trained placing by the block brings live scenes that place by
-/// the block, and a demonstration clicked in one uploads with it.
+/// the block, and their links carry it.
 #[test]
 fn a_policy_placing_by_the_block_brings_scenes_that_do() {
     use dqrm_shared::env::PlaceAnchor;
@@ -107,6 +107,7 @@ fn a_policy_placing_by_the_block_brings_scenes_that_do() {
     assert_eq!(app.timeline.config().place, PlaceAnchor::Block);
     app.go_live(TaskKind::Stack, Resolution::PAPER, 4);
     assert_eq!(app.timeline.config().place, PlaceAnchor::Block, "a new seed keeps the policy's primitive");
+    assert_eq!(app.share().place, PlaceAnchor::Block);
     app.go_live(TaskKind::Kitting, Resolution::PAPER, 4);
     assert_eq!(app.timeline.config().place, PlaceAnchor::Cup, "another task is the paper's");
 }
