@@ -12,6 +12,7 @@
 //! (but, with no server, the one request that found none).
 //! Each scenario leaves a screenshot in `target/e2e/`.
 
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use dqrm_e2e::lab::{lab_dir, web_dist, Served, StaticSite};
@@ -242,9 +243,14 @@ fn live_training(lab: &Lab) {
     lab.browser.wait_until("return document.body.dataset.ready === '1'", PATIENCE).expect("the app gets ready");
     let url = lab.browser.current_url().expect("the address");
     assert!(!url.contains(TOKEN), "the token stays out of the address bar: {url}");
+    // The lab lists the shipped runs too; this one is the run the trainer
+    // says it made, listed from the moment the server listens.
+    let stderr = training.stderr();
+    let path = stderr.lines().find_map(|l| l.strip_prefix("run: ")).unwrap_or_else(|| panic!("no run in {stderr}"));
+    let run = Path::new(path).file_name().and_then(|n| n.to_str()).expect("a run folder name").to_string();
     let runs = lab.wait_options("#run", "the training run is listed");
-    let run = runs.iter().find(|r| r.starts_with("stack__dqrm")).unwrap_or_else(|| panic!("no run in {runs:?}"));
-    lab.choose("#run", run);
+    assert!(runs.contains(&run), "the lab lists {runs:?}, not the training run {run}");
+    lab.choose("#run", &run);
     let first: usize =
         lab.wait_attr_set("#chart-loss", "data-points", "the loss curve is drawn").parse().expect("a count");
     let js = "return Number(document.getElementById('chart-loss').dataset.points) > arguments[0];";

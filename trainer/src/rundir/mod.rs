@@ -51,9 +51,13 @@ pub struct RunDir {
 }
 
 impl RunDir {
-    /// A new run folder under `base`, named after the config and the time.
+    /// A new run folder under `base`, named after the config and the time,
+    /// with the config in it.
     pub fn create(base: &Path, config: &TrainConfig) -> Result<Self> {
-        Self::create_named(base, &run_name(config, &utc_stamp()))
+        let run = Self::create_named(base, &run_name(config, &utc_stamp()))?;
+        // A run folder is one with its config: listed from now on.
+        run.write_config(config)?;
+        Ok(run)
     }
 
     /// A new, empty run folder `base/name` (an existing one is an error).

@@ -58,6 +58,9 @@ pub struct Summary {
 /// Trains `config` in `run` (new, or resumed from its latest checkpoint).
 pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary> {
     config.validate().map_err(anyhow::Error::msg)?;
+    // First (a new run's folder has it already): a lab lists the run while
+    // its demonstrations are still being made.
+    run.write_config(config)?;
     let started = Instant::now();
     let res = config.resolution();
     let env_config = EnvConfig {
@@ -70,7 +73,6 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
     let abstract_demos: Vec<_> = demos.iter().map(Episode::abstract_demo).collect();
     let rm = RewardMachine::from_demonstrations(config.task, config.gamma, &abstract_demos);
     run.write_rm(&rm.to_json())?;
-    run.write_config(config)?;
     eprintln!("reward machine: {} states, {} edges, makespan {:?}", rm.len(), rm.graph.edges.len(), rm.makespan());
 
     // The networks, the optimizer, and where the run stands.
