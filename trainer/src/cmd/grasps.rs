@@ -1,14 +1,16 @@
 //! `trainer grasps`: how far from its block's centre every pick of some
 //! episodes took hold, and how often the place after it left the block where
-//! no proposition sees it ([`dqrm_shared::grasp`]), and how the failed ones
-//! left the reward machine's states. The camera does not see a held block,
-//! so a policy that grasps off-centre places blind to it.
+//! no proposition sees it ([`dqrm_shared::grasp`]); how the failed ones left
+//! the reward machine's states, and the abstract states they stepped into.
+//! The camera does not see a held block, so a policy that grasps off-centre
+//! places blind to it.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use dqrm_shared::episode::Episode;
+use dqrm_shared::features::FeatureSet;
 use dqrm_shared::grasp::{grasps, Grasp, Landing};
 use dqrm_shared::world::{Outcome, PhysicsConfig};
 
@@ -41,6 +43,7 @@ pub fn run(args: Args) -> Result<()> {
     println!("|---|---|---|---|---|---|---|");
     let mut all: Vec<Grasp> = vec![];
     let mut endings: BTreeMap<Ending, usize> = BTreeMap::new();
+    let mut entered: BTreeMap<String, usize> = BTreeMap::new();
     for file in &files {
         let episodes = read_episodes(file)?;
         let mut gs = vec![];
@@ -49,6 +52,10 @@ pub fn run(args: Args) -> Result<()> {
             let replayed = replayed.map_err(|err| anyhow::anyhow!("{} episode {i}: {err}", file.display()))?;
             if !e.success {
                 *endings.entry(ending(e, &replayed)).or_default() += 1;
+                if let Some(state) = first_state_off(e) {
+                    let names: Vec<&str> = e.propositions.iter().map(String::as_str).collect();
+                    *entered.entry(state.describe(&names)).or_default() += 1;
+                }
             }
             gs.extend(replayed);
         }
@@ -76,7 +83,35 @@ pub fn run(args: Args) -> Result<()> {
     for (e, n) in &endings {
         println!("| {} | {} |", e.describe(), share(*n, failed));
     }
+    print_entered(&entered, failed);
     Ok(())
+}
+
+/// The abstract states that failed episodes stepped into off the reward
+/// machine's states, the most common first: which block a wrong pick took,
+/// and what was in the plates then.
+fn print_entered(entered: &BTreeMap<String, usize>, failed: usize) {
+    const SHOWN: usize = 8;
+    let mut rows: Vec<(&String, &usize)> = entered.iter().collect();
+    rows.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+    let off: usize = entered.values().sum();
+    println!("\n| the first abstract state off them ({off} of the {failed} failed episodes) | episodes |");
+    println!("|---|---|");
+    for (state, n) in rows.iter().take(SHOWN) {
+        println!("| {state} | {} |", share(**n, off));
+    }
+    if rows.len() > SHOWN {
+        let rest: usize = rows[SHOWN..].iter().map(|(_, n)| **n).sum();
+        println!("| {} others | {} |", rows.len() - SHOWN, share(rest, off));
+    }
+}
+
+/// The abstract state after the step that left the reward machine's
+/// states (the features recorded with that step), if a recorded one did.
+fn first_state_off(episode: &Episode) -> Option<FeatureSet> {
+    let first_off = episode.steps.iter().position(|s| s.rm_state.is_none())?;
+    let left = first_off.checked_sub(1)?;
+    Some(episode.steps[left].features)
 }
 
 /// How a failed episode went wrong: the first step whose recorded RM state
@@ -214,6 +249,7 @@ mod tests {
         let placed =
             |landing| Grasp { step: 0, block: 0, offset: [0.0; 2], landing: Some(landing), place_step: Some(1) };
         assert_eq!(ending(&episode, &[]), Ending::Unrecorded);
+        assert_eq!(first_state_off(&episode), None, "no recorded state left them");
         let off_from = |episode: &mut Episode, k: usize| {
             for (i, s) in episode.steps.iter_mut().enumerate() {
                 s.rm_state = (i < k).then_some(i as u32);
@@ -227,5 +263,9 @@ mod tests {
         assert_eq!(ending(&episode, &[placed(Landing::Seen)]), Ending::PlacedOffPath);
         off_from(&mut episode, 3);
         assert_eq!(ending(&episode, &[placed(Landing::Seen)]), Ending::PickedOffPath);
+        assert_eq!(first_state_off(&episode), Some(episode.steps[2].features), "the state after the pick");
+        let names: Vec<&str> = episode.propositions.iter().map(String::as_str).collect();
+        let after = episode.steps[2].features.describe(&names);
+        assert!(after.contains("_in_gripper") && after.contains("_in_plate"), "{after}");
     }
 }
