@@ -17,14 +17,20 @@ cargo build --release -q -p dqrm-trainer
 trainer=target/release/trainer
 
 # The shipped runs: today's defaults at the paper's camera, 320×160 (the
-# CPU preset's network at stride 4); kitting with DQfD's margin loss on its
-# demonstrations (docs/RESULTS.md). Those shipped before 2026-12-17 were
-# 64×32 runs with "--mask-invalid false --initial-q 0 --lr 3e-3
-# --lr-warmup 0" (git history of static/runs/).
+# CPU preset's network at stride 4). Kitting with the recipe that held on
+# 5 seeds there (docs/RESULTS.md, "Why kitting fails at 320×160"): DQfD's
+# margin loss on its demonstrations with a 7.5 mm radius, a target network
+# every 20 batch steps, the weight average 0.95, leaky ReLUs, and places by
+# the held block's centre. The kitting run shipped from 2026-12-17 to 21
+# had the margin alone; those before 2026-12-17 were 64×32 runs with
+# "--mask-invalid false --initial-q 0 --lr 3e-3 --lr-warmup 0" (git history
+# of static/runs/).
 paper="--resolution 320x160 --variant dqrm --seed 0 --demos 10"
+kitting="--demo-margin 0.05 --demo-margin-radius 0.0075 --target-update-every 20 --policy-average 0.95"
+kitting="$kitting --leaky-relu 0.1 --place block"
 declare -A settings=(
   [stack]="$paper --batch-steps 100 --eval-every 10 --checkpoint-every 10"
-  [kitting]="$paper --demo-margin 0.05 --batch-steps 1000 --eval-every 20 --checkpoint-every 20"
+  [kitting]="$paper $kitting --batch-steps 1000 --eval-every 20 --checkpoint-every 20"
 )
 
 package() {  # package RUN TASK

@@ -15,7 +15,7 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use dqrm_e2e::lab::{lab_dir, web_dist, Served, StaticSite};
+use dqrm_e2e::lab::{copy_dir, lab_dir, web_dist, Served, StaticSite};
 use dqrm_e2e::page::{timed, Lab, MIN_COLOURS, PATIENCE};
 use dqrm_e2e::webdriver::{base64_decode, png_stats};
 use dqrm_e2e::workspace_root;
@@ -227,7 +227,8 @@ fn share_and_export(lab: &Lab, episode: &Episode) {
 
 /// f. `trainer train --serve` bound beyond loopback with a token: the lab
 /// opened once with `?token=` keeps it out of the address, reads with it
-/// (reads need it there), and its curves gain points while the run trains.
+/// (reads need it there), and its curves gain points while the run trains;
+/// a run folder made after the page loaded is listed on ↻.
 fn live_training(lab: &Lab) {
     const TOKEN: &str = "e2e-secret";
     let dir = lab_dir("dqrm-browser-live");
@@ -259,6 +260,11 @@ fn live_training(lab: &Lab) {
     }
     eprintln!("  {run}: the loss curve grew from {first} to {:?} points", lab.attr_of("#chart-loss", "data-points"));
     lab.save_page("06-live-curves");
+    // A run folder that appears after the page loaded is listed on ↻.
+    let copied = "stack__dqrm__1__copied";
+    copy_dir(&workspace_root().join("static/runs").join(RUN), &dir.join("runs").join(copied));
+    lab.click("#runs-refresh");
+    lab.choose("#run", copied);
     // Leave the page before the server goes, so its stream closes cleanly.
     lab.browser.goto("about:blank").expect("leave the training lab");
     drop(training);

@@ -32,6 +32,12 @@ impl Server {
     pub fn takes_uploads(&self) -> bool {
         *self == Self::Connected
     }
+
+    /// Whether the run list can be asked for again (runs started since the
+    /// page loaded: a sweep's, or `trainer train`'s beside the lab).
+    pub fn lists_runs(&self) -> bool {
+        *self == Self::Connected
+    }
 }
 
 /// The last demonstration upload.
@@ -234,6 +240,38 @@ mod tests {
             "connected to the lab server · 1 run could not be read: stack__dqn__0__x: config.json: version 9"
         );
         assert_eq!(catalog.run_options(), vec![(String::new(), "—".to_string())]);
+    }
+
+    /// The run list asked for again (the page's ↻) lists the new runs and
+    /// keeps the run chosen and its lists; only a connected page asks.
+    #[test]
+    fn a_refreshed_run_list_keeps_the_chosen_run_and_its_lists() {
+        use dqrm_shared::camera::Resolution;
+        use dqrm_shared::rm::RewardScheme;
+        use dqrm_shared::task::TaskKind;
+        let run = |name: &str| RunSummary {
+            name: name.into(),
+            task: TaskKind::Stack,
+            variant: RewardScheme::Dqrm,
+            seed: 0,
+            resolution: Resolution::SMALL,
+            batch_steps_budget: 100,
+            checkpoints: 1,
+            latest_checkpoint: Some("step-90".into()),
+            latest_batch_steps: Some(90),
+        };
+        let mut catalog = Catalog::default();
+        assert!(!catalog.server.lists_runs(), "a page still connecting has no list to refresh");
+        catalog.set_runs(RunList { runs: vec![run("a")], unreadable: vec![] });
+        assert!(catalog.server.lists_runs());
+        catalog.select_run("a".into());
+        catalog.set_episodes(vec![oracle_episode(1)]);
+        catalog.set_runs(RunList { runs: vec![run("a"), run("b")], unreadable: vec![] });
+        let names: Vec<String> = catalog.run_options().into_iter().map(|(v, _)| v).collect();
+        assert_eq!(names, ["", "a", "b"]);
+        assert_eq!((catalog.run.as_str(), catalog.episodes.len()), ("a", 1));
+        catalog.set_shipped(ShippedRuns { format: String::new(), version: 1, runs: vec![] });
+        assert!(!catalog.server.lists_runs(), "the bundled runs are all there is");
     }
 
     #[test]

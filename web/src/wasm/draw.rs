@@ -96,6 +96,7 @@ fn lists(app: &App) {
     let c = &app.catalog;
     dom::set_text("status", &c.status());
     dom::set_select("run", &c.run_options(), &c.run);
+    dom::set_disabled("runs-refresh", !c.server.lists_runs());
     dom::set_select("checkpoint", &c.checkpoint_options(), &c.checkpoint);
     dom::set_select("episode-file", &c.episode_file_options(), &c.episode_file);
     let index = c.episode_index.map(|i| i.to_string()).unwrap_or_default();

@@ -66,6 +66,20 @@ pub async fn load_lists(lab: &Shared) {
     }
 }
 
+/// The server's run list again, keeping what is selected: runs started
+/// since the page loaded appear (with no server, there is none to ask).
+pub fn refresh_runs(lab: &Shared) {
+    if !lab.app.borrow().catalog.server.lists_runs() {
+        return;
+    }
+    let lab = lab.clone();
+    spawn(async move {
+        let list = get_json::<RunList>("/api/runs").await.map_err(text)?;
+        lab.change(Dirty::LISTS, |app| app.catalog.set_runs(list));
+        Ok(())
+    });
+}
+
 /// Whether the page works without a server, from the bundled runs.
 fn shipped(lab: &Lab) -> bool {
     lab.app.borrow().catalog.shipped.is_some()

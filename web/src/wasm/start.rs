@@ -103,6 +103,7 @@ fn wire(lab: &Shared) {
     on::<MouseEvent>(lab, "place-heat", "mousemove", |lab, e| controls::hover(lab, Primitive::Place, &e));
     // The server.
     on::<Event>(lab, "run", "change", |lab, _| server::select_run(lab));
+    click(lab, "runs-refresh", server::refresh_runs);
     on::<Event>(lab, "checkpoint", "change", |lab, _| server::select_checkpoint(lab));
     on::<Event>(lab, "episode-file", "change", |lab, _| server::select_episode_file(lab));
     on::<Event>(lab, "episode-index", "change", |lab, _| server::select_episode(lab));
