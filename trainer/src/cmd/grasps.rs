@@ -95,6 +95,9 @@ fn print_entered(entered: &BTreeMap<String, usize>, failed: usize) {
     let mut rows: Vec<(&String, &usize)> = entered.iter().collect();
     rows.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
     let off: usize = entered.values().sum();
+    if off == 0 {
+        return;
+    }
     println!("\n| the first abstract state off them ({off} of the {failed} failed episodes) | episodes |");
     println!("|---|---|");
     for (state, n) in rows.iter().take(SHOWN) {
@@ -130,8 +133,12 @@ enum Ending {
     OtherStep,
     /// The first state was none of the RM's.
     StartedOff,
-    /// No recorded state left the RM's, and the last step's place (if it
-    /// was one) landed its block where some proposition of it holds: the
+    /// No recorded state left the RM's, and the last step changed nothing
+    /// (a pick of nothing, a place with nothing held, out of reach): a
+    /// greedy policy repeats such a step to the horizon.
+    Stuck,
+    /// No recorded state left the RM's, and the last step changed the scene
+    /// (a place landed its block where some proposition of it holds): the
     /// horizon ran out first, or the last step left them unrecorded (the
     /// state after the last step is not recorded; a place that landed
     /// nowhere there is counted as such).
@@ -148,6 +155,7 @@ impl Ending {
             Self::PickedOffPath => "a pick off the demonstrated paths (the wrong block)",
             Self::OtherStep => "another step left them",
             Self::StartedOff => "the first state was none of them",
+            Self::Stuck => "not seen to leave them: stuck on a step that changes nothing (a pick of nothing)",
             Self::OutOfSteps => "not seen to leave them: out of steps",
             Self::Unrecorded => "no RM states recorded",
         }
@@ -167,7 +175,13 @@ fn ending(episode: &Episode, grasps: &[Grasp]) -> Ending {
         |i: usize| grasps.iter().any(|g| g.place_step == Some(i) && g.landing == Some(Landing::Nowhere));
     let Some(first_off) = steps.iter().position(|s| s.rm_state.is_none()) else {
         let last = steps.len() - 1;
-        return if landed_nowhere(last) { Ending::LandedNowhere } else { Ending::OutOfSteps };
+        return match steps[last].outcome {
+            _ if landed_nowhere(last) => Ending::LandedNowhere,
+            Outcome::PickedNothing | Outcome::AlreadyHolding | Outcome::NothingHeld | Outcome::Unreachable { .. } => {
+                Ending::Stuck
+            }
+            _ => Ending::OutOfSteps,
+        };
     };
     let Some(left) = first_off.checked_sub(1) else {
         return Ending::StartedOff;
@@ -258,6 +272,10 @@ mod tests {
         let n = episode.steps.len();
         off_from(&mut episode, n);
         assert_eq!(ending(&episode, &[]), Ending::OutOfSteps);
+        let last = episode.steps[n - 1].outcome.clone();
+        episode.steps[n - 1].outcome = Outcome::PickedNothing;
+        assert_eq!(ending(&episode, &[]), Ending::Stuck, "a last step that changed nothing");
+        episode.steps[n - 1].outcome = last;
         off_from(&mut episode, 2);
         assert_eq!(ending(&episode, &[placed(Landing::Nowhere)]), Ending::LandedNowhere);
         assert_eq!(ending(&episode, &[placed(Landing::Seen)]), Ending::PlacedOffPath);
