@@ -28,6 +28,7 @@ use serde_json::json;
 
 /// The shipped run whose checkpoint and episodes the page shows.
 const RUN: &str = "stack__dqrm__0__default";
+const KITTING_RUN: &str = "kitting__dqrm__0__default";
 
 // ---------------------------------------------------------------------------
 // The scenarios.
@@ -39,7 +40,7 @@ fn the_lab_loads_authors_and_uploads_a_demo_shows_heatmaps_and_replays_in_a_brow
     eprintln!("server and browser started in {:.1?}", started.elapsed());
     timed("a. the page loads", || page_loads(&lab));
     timed("b. a stacking demonstration by clicks", || author_and_upload_a_demo(&lab));
-    timed("c. heatmaps", || heatmaps(&lab));
+    timed("c. heatmaps", || heatmaps(&lab, RUN, "03"));
     let episode = timed("d. replay", || replay(&lab));
     timed("e. a share link and the PNG exports", || share_and_export(&lab, &episode));
     timed("f. the curves of a run as it trains, behind a token", || live_training(&lab));
@@ -129,10 +130,12 @@ fn author_and_upload_a_demo(lab: &Lab) {
     assert_eq!(file.episodes[0].seed, episode.seed);
 }
 
-/// c. The shipped checkpoint's pick and place Q maps, computed in the
-/// browser.
-fn heatmaps(lab: &Lab) {
-    lab.choose("#run", RUN);
+/// c. A shipped checkpoint's pick and place Q maps, computed in the
+/// browser (screenshots named after `shot`).
+fn heatmaps(lab: &Lab, run: &str, shot: &str) {
+    // The maps on screen before, if any: the new run's must replace them.
+    let before = lab.attr_of("#pick-heat", "data-max");
+    lab.choose("#run", run);
     let checkpoints = lab.wait_options("#checkpoint", "the run's checkpoints are listed");
     let chosen = lab.browser.execute("return document.getElementById('checkpoint').value", &[]).expect("read");
     if chosen.as_str().is_none_or(str::is_empty) {
@@ -142,13 +145,21 @@ fn heatmaps(lab: &Lab) {
     for canvas in ["#pick-heat", "#place-heat"] {
         lab.wait_attr(canvas, "data-state", "ready", "the heatmap is computed");
     }
-    for (canvas, name) in [("#pick-heat", "03-pick-heat"), ("#place-heat", "03-place-heat")] {
+    if let Some(before) = before {
+        let js = "const h = document.getElementById('pick-heat'); \
+                  return h.dataset.state === 'ready' && h.dataset.max !== arguments[0];";
+        if let Err(e) = lab.browser.wait_until_with(js, &[json!(before)], PATIENCE) {
+            panic!("{run}'s heatmaps never replace the previous run's (max {before}): {e:#}");
+        }
+    }
+    for (canvas, heat) in [("#pick-heat", "pick-heat"), ("#place-heat", "place-heat")] {
+        let name = format!("{shot}-{heat}");
         let (min, max) = (lab.number_attr(canvas, "data-min"), lab.number_attr(canvas, "data-max"));
         assert!(min < max, "{canvas}: Q is uniform ({min} … {max})");
-        lab.assert_canvas_drawn(canvas, name);
-        eprintln!("  {canvas}: Q {min} … {max}, inference {:?} ms", lab.attr_of(canvas, "data-ms"));
+        lab.assert_canvas_drawn(canvas, &name);
+        eprintln!("  {run} {canvas}: Q {min} … {max}, inference {:?} ms", lab.attr_of(canvas, "data-ms"));
     }
-    lab.save_page("03-heatmaps");
+    lab.save_page(&format!("{shot}-heatmaps"));
 }
 
 /// d. A shipped evaluation episode, jumped to its last step, ends in its
@@ -286,10 +297,10 @@ fn no_server(lab: &Lab) {
         panic!("the page should say it has no server, but #status reads {:?}: {e:#}", lab.text_of("#status"));
     }
     let runs = lab.wait_options("#run", "the shipped runs are listed");
-    for shipped in [RUN, "kitting__dqrm__0__default"] {
+    for shipped in [RUN, KITTING_RUN] {
         assert!(runs.iter().any(|r| r == shipped), "{shipped} is not offered: {runs:?}");
     }
-    heatmaps(lab);
+    heatmaps(lab, RUN, "07");
     let js = "return Number(document.getElementById('chart-success').dataset.points) > 0;";
     lab.browser.wait_until(js, PATIENCE).expect("the shipped run's success curve is drawn from its metrics.jsonl");
     replay(lab);
@@ -297,6 +308,12 @@ fn no_server(lab: &Lab) {
     let disabled = lab.browser.execute("return document.getElementById('upload').disabled", &[]).expect("read");
     assert_eq!(disabled, json!(true), "with no server the upload button is disabled");
     lab.save_page("07-no-server");
+    // The kitting policy (leaky ReLUs, places by the block) computes too,
+    // in a live kitting scene.
+    lab.choose("#task", "kitting");
+    heatmaps(lab, KITTING_RUN, "07-kitting");
+    let link = lab.wait_attr_value("#share-url", "the share link is shown");
+    assert!(link.contains("task=kitting") && link.contains("place=block"), "the scene is the policy's: {link}");
     let errors = lab.browser.console_errors().expect("read the console");
     let unexpected: Vec<_> = errors.iter().filter(|e| !(e.contains("/api/runs") && e.contains("502"))).collect();
     assert!(unexpected.is_empty(), "with no server the page logged errors beyond its one probe: {unexpected:#?}");
