@@ -1,5 +1,6 @@
 //! Learning, asserted (issue 4): a fixed budget of DQRM batch steps on
-//! stacking reaches at least 80% greedy success on 20 held-out test seeds,
+//! stacking, and one on kitting, reach at least 80% greedy success on 20
+//! held-out test seeds,
 //! the default runs shipped in `static/runs/` still load into today's
 //! network and reach the success recorded beside them, and the
 //! abstract-state classifier learns stacking's abstract states well enough
@@ -58,6 +59,34 @@ fn dqrm_learns_stacking_within_a_fixed_budget() {
         eval_success(&run, 0, 20),
         success,
         "eval of the final checkpoint should reproduce the run's last evaluation"
+    );
+    let _ = std::fs::remove_dir_all(&runs);
+}
+
+/// Kitting (makespan 6) at 64×32 with the recipe that holds there
+/// (docs/RESULTS.md, "Placing by the block at 64×32"): five seeds reach 90%
+/// on 200 scenes within 196 batch steps, seed 0 reads 100% in-run from
+/// step 97. The budget is 200 batch steps; the check, ≥80% on test seeds
+/// 20–39, which neither training nor its evaluation saw.
+#[test]
+fn dqrm_learns_kitting_within_a_fixed_budget() {
+    const KITTING_BUDGET: &str = "200";
+    let runs = std::env::temp_dir().join(format!("dqrm-learning-kitting-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&runs);
+    #[rustfmt::skip]
+    trainer(&[
+        "train", "--task", "kitting", "--variant", "dqrm", "--seed", "0", "--demos", "10",
+        "--demo-margin", "0.05", "--target-update-every", "20", "--policy-average", "0.95", "--place", "block",
+        "--batch-steps", KITTING_BUDGET, "--eval-every", "1000000", "--eval-episodes", "20",
+        "--runs-dir", runs.to_str().expect("utf-8"),
+    ]);
+    let run = std::fs::read_dir(&runs).expect("runs folder").next().expect("one run").expect("entry").path();
+    assert_eq!(last_eval(&run)["batch_step"].as_u64(), Some(KITTING_BUDGET.parse().expect("number")));
+    let success = eval_success(&run, 20, 20);
+    assert!(
+        success >= 0.8,
+        "DQRM on kitting reached {:.0}% on test seeds 20-39 after {KITTING_BUDGET} batch steps; at least 80% expected",
+        100.0 * success
     );
     let _ = std::fs::remove_dir_all(&runs);
 }
