@@ -58,8 +58,9 @@ pub struct Summary {
 /// Trains `config` in `run` (new, or resumed from its latest checkpoint).
 pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary> {
     config.validate().map_err(anyhow::Error::msg)?;
-    // First (a new run's folder has it already): a lab lists the run while
-    // its demonstrations are still being made.
+    // First (`RunDir::create` wrote it already; a sweep cell's fresh folder
+    // and a resumed run get it here): a lab lists the run while its
+    // demonstrations are still being made.
     run.write_config(config)?;
     let started = Instant::now();
     let res = config.resolution();
