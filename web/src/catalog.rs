@@ -27,15 +27,11 @@ pub enum Server {
 }
 
 impl Server {
-    /// Whether demonstrations can be uploaded (stored and replayed by a
-    /// server).
-    pub fn takes_uploads(&self) -> bool {
-        *self == Self::Connected
-    }
-
-    /// Whether the run list can be asked for again (runs started since the
-    /// page loaded: a sweep's, or `trainer train`'s beside the lab).
-    pub fn lists_runs(&self) -> bool {
+    /// Whether a lab server answers: it takes demonstration uploads (stores
+    /// them and replays them), and its run list can be asked for again
+    /// (runs started since the page loaded: a sweep's, or `trainer
+    /// train`'s beside the lab).
+    pub fn is_connected(&self) -> bool {
         *self == Self::Connected
     }
 }
@@ -261,9 +257,9 @@ mod tests {
             latest_batch_steps: Some(90),
         };
         let mut catalog = Catalog::default();
-        assert!(!catalog.server.lists_runs(), "a page still connecting has no list to refresh");
+        assert!(!catalog.server.is_connected(), "a page still connecting has no list to refresh");
         catalog.set_runs(RunList { runs: vec![run("a")], unreadable: vec![] });
-        assert!(catalog.server.lists_runs());
+        assert!(catalog.server.is_connected());
         catalog.select_run("a".into());
         catalog.set_episodes(vec![oracle_episode(1)]);
         catalog.set_runs(RunList { runs: vec![run("a"), run("b")], unreadable: vec![] });
@@ -271,7 +267,7 @@ mod tests {
         assert_eq!(names, ["", "a", "b"]);
         assert_eq!((catalog.run.as_str(), catalog.episodes.len()), ("a", 1));
         catalog.set_shipped(ShippedRuns { format: String::new(), version: 1, runs: vec![] });
-        assert!(!catalog.server.lists_runs(), "the bundled runs are all there is");
+        assert!(!catalog.server.is_connected(), "the bundled runs are all there is");
     }
 
     #[test]

@@ -92,12 +92,12 @@ pub fn run(args: Args) -> Result<()> {
 /// and what was in the plates then.
 fn print_entered(entered: &BTreeMap<String, usize>, failed: usize) {
     const SHOWN: usize = 8;
-    let mut rows: Vec<(&String, &usize)> = entered.iter().collect();
-    rows.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
     let off: usize = entered.values().sum();
     if off == 0 {
         return;
     }
+    let mut rows: Vec<(&String, &usize)> = entered.iter().collect();
+    rows.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
     println!("\n| the first abstract state off them ({off} of the {failed} failed episodes) | episodes |");
     println!("|---|---|");
     for (state, n) in rows.iter().take(SHOWN) {
@@ -112,9 +112,14 @@ fn print_entered(entered: &BTreeMap<String, usize>, failed: usize) {
 /// The abstract state after the step that left the reward machine's
 /// states (the features recorded with that step), if a recorded one did.
 fn first_state_off(episode: &Episode) -> Option<FeatureSet> {
-    let first_off = episode.steps.iter().position(|s| s.rm_state.is_none())?;
-    let left = first_off.checked_sub(1)?;
+    let left = first_unrecorded(episode)?.checked_sub(1)?;
     Some(episode.steps[left].features)
+}
+
+/// The first step whose record has no RM state (it started off the
+/// machine's states), if any.
+fn first_unrecorded(episode: &Episode) -> Option<usize> {
+    episode.steps.iter().position(|s| s.rm_state.is_none())
 }
 
 /// How a failed episode went wrong: the first step whose recorded RM state
@@ -173,7 +178,7 @@ fn ending(episode: &Episode, grasps: &[Grasp]) -> Ending {
     }
     let landed_nowhere =
         |i: usize| grasps.iter().any(|g| g.place_step == Some(i) && g.landing == Some(Landing::Nowhere));
-    let Some(first_off) = steps.iter().position(|s| s.rm_state.is_none()) else {
+    let Some(first_off) = first_unrecorded(episode) else {
         let last = steps.len() - 1;
         return match steps[last].outcome {
             _ if landed_nowhere(last) => Ending::LandedNowhere,

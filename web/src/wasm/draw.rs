@@ -76,7 +76,7 @@ fn readouts(app: &App) {
             "Replaying a recorded episode: use the timeline, or 'live scene' to act."
         },
     );
-    dom::set_disabled("upload", app.upload().is_none() || !app.catalog.server.takes_uploads());
+    dom::set_disabled("upload", app.upload().is_none() || !app.catalog.server.is_connected());
     dom::set_text(
         "train-cmd",
         &format!("trainer train --task {} --variant dqrm --demos-from demos --seed 0", config.task.name()),
@@ -96,7 +96,7 @@ fn lists(app: &App) {
     let c = &app.catalog;
     dom::set_text("status", &c.status());
     dom::set_select("run", &c.run_options(), &c.run);
-    dom::set_disabled("runs-refresh", !c.server.lists_runs());
+    dom::set_disabled("runs-refresh", !c.server.is_connected());
     dom::set_select("checkpoint", &c.checkpoint_options(), &c.checkpoint);
     dom::set_select("episode-file", &c.episode_file_options(), &c.episode_file);
     let index = c.episode_index.map(|i| i.to_string()).unwrap_or_default();

@@ -46,15 +46,14 @@ fn text<E: std::fmt::Display>(e: E) -> String {
 /// The runs and the demonstrations, at start; with no server, the runs
 /// shipped with the page.
 pub async fn load_lists(lab: &Shared) {
-    let error = match get_json::<RunList>("/api/runs").await {
-        Ok(list) => {
-            lab.change(Dirty::LISTS, |app| app.catalog.set_runs(list));
+    let error = match load_runs(lab).await {
+        Ok(()) => {
             if let Err(e) = load_demos(lab).await {
                 dom::show_error(&e);
             }
             return;
         }
-        Err(e) => e.to_string(),
+        Err(e) => e,
     };
     let index = format!("{SHIPPED_DIR}/{SHIPPED_INDEX}");
     match get_text(&index).await.map_err(text).and_then(|t| ShippedRuns::from_json(&t)) {
@@ -69,15 +68,18 @@ pub async fn load_lists(lab: &Shared) {
 /// The server's run list again, keeping what is selected: runs started
 /// since the page loaded appear (with no server, there is none to ask).
 pub fn refresh_runs(lab: &Shared) {
-    if !lab.app.borrow().catalog.server.lists_runs() {
+    if !lab.app.borrow().catalog.server.is_connected() {
         return;
     }
     let lab = lab.clone();
-    spawn(async move {
-        let list = get_json::<RunList>("/api/runs").await.map_err(text)?;
-        lab.change(Dirty::LISTS, |app| app.catalog.set_runs(list));
-        Ok(())
-    });
+    spawn(async move { load_runs(&lab).await });
+}
+
+/// The server's run list into the catalog (the page connected).
+async fn load_runs(lab: &Shared) -> Result<(), String> {
+    let list = get_json::<RunList>("/api/runs").await.map_err(text)?;
+    lab.change(Dirty::LISTS, |app| app.catalog.set_runs(list));
+    Ok(())
 }
 
 /// Whether the page works without a server, from the bundled runs.
@@ -329,7 +331,7 @@ async fn load_demos(lab: &Lab) -> Result<(), String> {
 pub fn upload(lab: &Shared) {
     let lab = lab.clone();
     spawn(async move {
-        if !lab.app.borrow().catalog.server.takes_uploads() {
+        if !lab.app.borrow().catalog.server.is_connected() {
             return Err("no lab server stores demonstrations here: start one with `bash scripts/lab.sh`".into());
         }
         let body =
