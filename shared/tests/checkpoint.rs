@@ -86,8 +86,8 @@ fn corrupt_or_mismatched_checkpoints_are_clear_errors() {
     // Descriptions.
     let json = meta.to_json();
     assert!(matches!(CheckpointMeta::from_json(&json[..json.len() / 2]), Err(CheckpointError::Parse(_))));
-    let newer = json.replace("\"version\": 2", "\"version\": 4");
-    assert!(matches!(CheckpointMeta::from_json(&newer), Err(CheckpointError::Version(4))));
+    let newer = json.replace("\"version\": 2", "\"version\": 5");
+    assert!(matches!(CheckpointMeta::from_json(&newer), Err(CheckpointError::Version(5))));
     let channels = json.replace("\"rm_states\": 3", "\"rm_states\": 5");
     assert!(matches!(CheckpointMeta::from_json(&channels), Err(CheckpointError::Channels { expected: 8, found: 6 })));
 }
@@ -102,13 +102,24 @@ fn the_description_holds_the_whole_policy_and_version_1_needs_its_rm() {
     assert!(!meta.to_json().contains("\"place\":") && meta.version == 2, "the paper's primitive is written as before");
     // The block anchor is kept, and the policy refuses scenes placing by the cup.
     let block = policy.clone().with_place(PlaceAnchor::Block);
-    let (meta, _) = checkpoint::save(&net, &block, config, 5, 2, 16);
+    let (meta, _) = checkpoint::save(&net, &block, config.clone(), 5, 2, 16);
     let read = CheckpointMeta::from_json(&meta.to_json()).expect("parses").policy(None).expect("complete");
     assert_eq!((read.clone(), meta.version), (block, 3));
     assert_eq!(read.env_config().place, PlaceAnchor::Block);
     let why = read.mismatch(&policy.env_config()).expect("a cup scene is not the policy's");
     assert!(why.contains("block") && why.contains("cup"), "{why}");
     assert_eq!(read.mismatch(&read.env_config()), None);
+    // A network whose stages read the context channels is version 4, and
+    // its heatmaps round-trip bit for bit.
+    let device = Device::flex();
+    let context = config.clone().with_context(spec.rm_states);
+    let conditioned = PickPlaceNet::new(&context, &device).map(&mut Jitter);
+    let (meta, bytes) = checkpoint::save(&conditioned, &policy, context.clone(), 5, 2, 16);
+    let read = CheckpointMeta::from_json(&meta.to_json()).expect("parses");
+    assert_eq!((meta.version, read.net.context), (4, spec.rm_states));
+    let loaded = read.load(&bytes, &device).expect("loads");
+    let maps = |n: &PickPlaceNet| n.heatmaps(&spec, input(&spec), &device);
+    assert_eq!(maps(&loaded), maps(&conditioned));
     // A version 1 description (the shipped stacking run's until 2026-12-17):
     // no RM, no masking, no stride; the reader passes the RM and masking its
     // folder had, and the network has stride 1.

@@ -34,8 +34,10 @@ fn flex_takes_the_channels_last_path() {
 fn both_layouts_give_the_same_q_values() {
     let device = Device::flex();
     device.seed(3);
-    for (channels, stride, leaky) in [(6, 1, None), (7, 1, None), (6, 2, None), (7, 4, None), (7, 4, Some(0.1))] {
-        let net = cpu(channels).with_stride(stride).with_leaky_relu(leaky).init(&device);
+    let cases =
+        [(6, 1, None, 0), (7, 1, None, 0), (6, 2, None, 0), (7, 4, None, 0), (7, 4, Some(0.1), 0), (7, 4, None, 4)];
+    for (channels, stride, leaky, context) in cases {
+        let net = cpu(channels).with_stride(stride).with_leaky_relu(leaky).with_context(context).init(&device);
         // Make the zero-initialised output layer non-zero, so Q varies.
         let net = net.map(&mut Shake);
         let x = input(3, channels, 32, 64, &device);
@@ -44,7 +46,12 @@ fn both_layouts_give_the_same_q_values() {
         assert_eq!(nhwc.dims(), [3, 32, 64]);
         let (a, b) = (vec(nhwc), vec(nchw));
         assert!(b.iter().any(|v| (v - b[0]).abs() > 1e-3), "Q should vary over pixels");
-        assert_close(a, b, 1e-4, &format!("Q, {channels} channels, stride {stride}, leaky {leaky:?}"));
+        assert_close(
+            a,
+            b,
+            1e-4,
+            &format!("Q, {channels} channels, stride {stride}, leaky {leaky:?}, context {context}"),
+        );
     }
 }
 
@@ -69,13 +76,13 @@ fn both_layouts_give_the_same_gradients() {
     device.seed(5);
     let x = input(2, 6, 32, 64, &device);
     let weights = input(1, 1, 32, 64, &device).reshape([1, 32, 64]);
-    for (stride, leaky) in [(1, None), (4, None), (4, Some(0.1))] {
-        let net = cpu(6).with_stride(stride).with_leaky_relu(leaky);
+    for (stride, leaky, context) in [(1, None, 0), (4, None, 0), (4, Some(0.1), 0), (4, None, 3)] {
+        let net = cpu(6).with_stride(stride).with_leaky_relu(leaky).with_context(context);
         let net = net.init(&device).map(&mut Shake).map(&mut Leaves);
         let (a, b) = (grads(&net, &x, &weights, ChannelOrder::Nhwc), grads(&net, &x, &weights, ChannelOrder::Nchw));
         assert_eq!(a.len(), b.len());
         for (i, (ga, gb)) in a.into_iter().zip(b).enumerate() {
-            assert_close(ga, gb, 1e-3, &format!("stride {stride}, leaky {leaky:?}, parameter {i}"));
+            assert_close(ga, gb, 1e-3, &format!("stride {stride}, leaky {leaky:?}, context {context}, parameter {i}"));
         }
     }
 }

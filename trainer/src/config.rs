@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use dqrm_shared::camera::Resolution;
 use dqrm_shared::env::{PlaceAnchor, PAPER_HORIZON};
+use dqrm_shared::net::input::RGB_CHANNELS;
 use dqrm_shared::net::NetPreset;
 use dqrm_shared::rm::{RewardScheme, PAPER_GAMMA};
 use dqrm_shared::task::{OracleOrder, TaskKind};
@@ -94,6 +95,14 @@ pub struct TrainConfig {
     #[arg(long, value_name = "SLOPE")]
     #[serde(default)]
     pub leaky_relu: Option<f32>,
+    /// Every stage of the networks also reads the held-block channel and
+    /// the RM one-hot, as a learned bias on its input (default: off, the
+    /// paper's network, which reads them in its first layer alone). At
+    /// 320×160 a kitting network drew the same pick map in two RM states
+    /// whose right picks differ (docs/RESULTS.md).
+    #[arg(long)]
+    #[serde(default)]
+    pub stage_context: bool,
     /// Camera and network resolution (default: the preset's).
     #[arg(long)]
     pub resolution: Option<Resolution>,
@@ -291,6 +300,7 @@ impl TrainConfig {
         fcn.overridden(self.base, self.blocks, self.skips, self.stride)
             .with_stem(self.stem)
             .with_leaky_relu(self.leaky_relu)
+            .with_context(if self.stage_context { in_channels.saturating_sub(RGB_CHANNELS) } else { 0 })
     }
 
     /// The paper gives DQN the held-block channel in kitting only.

@@ -43,7 +43,7 @@ pub fn activity(fcn: &Fcn, x: Tensor<4>) -> Vec<LayerActivity> {
         ChannelOrder::Nhwc => 3,
     };
     let mut out = vec![];
-    let x = layout.prepare(x, fcn.stride());
+    let x = fcn.prepare(x, layout);
     fcn.forward_observed(x, layout, &mut |layer, y| {
         let c = y.dims()[channel_axis];
         let positive = y.clone().clamp_min(0.0);
@@ -116,7 +116,7 @@ mod tests {
             // Observing changes nothing: the heatmap is the plain forward's.
             let plain = fcn.forward(x.clone()).into_data().try_into_vec::<f32>().expect("f32");
             let layout = ChannelOrder::of(&device);
-            let seen = fcn.forward_observed(layout.prepare(x, stride), layout, &mut |_, _| {});
+            let seen = fcn.forward_observed(fcn.prepare(x, layout), layout, &mut |_, _| {});
             assert_eq!(seen.into_data().try_into_vec::<f32>().expect("f32"), plain);
         }
     }

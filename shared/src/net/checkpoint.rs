@@ -26,8 +26,11 @@ pub const CHECKPOINT_FORMAT: &str = "dqrm-checkpoint";
 /// run folder, and `mask_invalid` in the run's config. Version 3 added
 /// `place`, and is written only when the policy places by the block (an
 /// older build refuses it with the version message; every other
-/// description is written as version 2, as before).
-pub const CHECKPOINT_VERSION: u32 = 3;
+/// description is written as version 2, as before). Version 4 is written
+/// only for networks whose stages read the context channels
+/// (`FcnConfig::context`): an older build would drop the field and then
+/// refuse the weights' extra tensors; the version message says why.
+pub const CHECKPOINT_VERSION: u32 = 4;
 /// File names inside a checkpoint folder.
 pub const META_FILE: &str = "checkpoint.json";
 pub const WEIGHTS_FILE: &str = "model.bpk";
@@ -137,7 +140,7 @@ pub fn save(
     let bytes = weights_bytes(net);
     let meta = CheckpointMeta {
         format: CHECKPOINT_FORMAT.into(),
-        version: if policy.place.is_cup() { 2 } else { CHECKPOINT_VERSION },
+        version: written_version(policy, &net_config),
         task: policy.task,
         scheme: policy.scheme,
         input: policy.input,
@@ -153,6 +156,18 @@ pub fn save(
         weights_hash: weights_hash(&bytes),
     };
     (meta, bytes)
+}
+
+/// The oldest version that holds what this policy and network use, so
+/// that older builds still read every checkpoint they can.
+fn written_version(policy: &PolicySpec, net: &FcnConfig) -> u32 {
+    if net.context > 0 {
+        4
+    } else if !policy.place.is_cup() {
+        3
+    } else {
+        2
+    }
 }
 
 impl CheckpointMeta {

@@ -4,7 +4,7 @@
 //! `../shared/peers/torch_fcn_step.py` layer for layer.
 
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::{Initializer, PaddingConfig2d};
+use burn::nn::{Initializer, Linear, LinearConfig, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation;
 use serde::{Deserialize, Serialize};
@@ -58,6 +58,21 @@ pub struct FcnConfig {
     /// docs/RESULTS.md). A leaky unit always passes `slope` of it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub leaky_relu: Option<f32>,
+    /// The last `context` input channels are the same at every pixel (the
+    /// held-block channel and the RM one-hot, [`super::InputSpec`]); with
+    /// `context > 0` every stage also reads them, as a learned bias on its
+    /// input (zero at the start, so a fresh network is the one without).
+    /// Default 0: the paper's network, which reads them in its first layer
+    /// alone. At stride 4 that is 8 units for a whole 4 × 4 patch, and a
+    /// kitting network at 320×160 drew the same pick map in two RM states
+    /// whose right picks differ (docs/RESULTS.md, "Conditioning every
+    /// stage on the RM state").
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub context: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 fn default_base() -> usize {
@@ -72,7 +87,16 @@ impl FcnConfig {
     /// `in_channels` inputs, every other field at its default (base 16,
     /// 1 block, no skips, stride 1).
     pub fn new(in_channels: usize) -> Self {
-        Self { in_channels, base: default_base(), blocks: 1, skips: false, stride: 1, stem: None, leaky_relu: None }
+        Self {
+            in_channels,
+            base: default_base(),
+            blocks: 1,
+            skips: false,
+            stride: 1,
+            stem: None,
+            leaky_relu: None,
+            context: 0,
+        }
     }
 
     pub fn with_base(self, base: usize) -> Self {
@@ -97,6 +121,10 @@ impl FcnConfig {
 
     pub fn with_leaky_relu(self, leaky_relu: Option<f32>) -> Self {
         Self { leaky_relu, ..self }
+    }
+
+    pub fn with_context(self, context: usize) -> Self {
+        Self { context, ..self }
     }
 
     /// The activation after each hidden convolution.
@@ -133,6 +161,9 @@ impl FcnConfig {
     pub fn check_input(&self, w: u32, h: u32) -> Result<(), String> {
         if !matches!(self.stride, 1 | 2 | 4) {
             return Err(format!("stride {}: the network takes 1, 2 or 4 (--stride)", self.stride));
+        }
+        if self.context > self.in_channels {
+            return Err(format!("{} context channels of {} inputs", self.context, self.in_channels));
         }
         let cell = 8 * self.stride as u32;
         if !(w.is_multiple_of(cell) && h.is_multiple_of(cell)) {
@@ -239,6 +270,16 @@ impl ChannelOrder {
         match self {
             Self::Nchw => upsample2(x),
             Self::Nhwc => nhwc::upsample2(x),
+        }
+    }
+
+    /// `[batch, channels]` as a `[batch, channels, 1, 1]` (NCHW) or
+    /// `[batch, 1, 1, channels]` (NHWC) tensor, to add to every position.
+    fn per_position(self, v: Tensor<2>) -> Tensor<4> {
+        let [b, c] = v.dims();
+        match self {
+            Self::Nchw => v.reshape([b, c, 1, 1]),
+            Self::Nhwc => v.reshape([b, 1, 1, c]),
         }
     }
 
@@ -357,6 +398,11 @@ pub struct Fcn {
     up1: Vec<Block>,
     up2: Vec<Block>,
     head: Vec<Block>,
+    /// One bias map a stage ([`FcnConfig::context`]): the context
+    /// channels to the stage's input channels, in stage order (encoder ×4,
+    /// bottleneck, up1, up2, head). Empty without context, so every
+    /// earlier checkpoint loads as it was.
+    context: Vec<Linear>,
     skips: bool,
     stride: usize,
     /// [`FcnConfig::leaky_relu`]'s slope, 0 for ReLUs (a setting, not a
@@ -377,9 +423,17 @@ impl FcnConfig {
         encoder.extend(stage(c, 2 * c, 2, n, None, true, device));
         encoder.extend(stage(2 * c, 4 * c, 2, n, None, true, device));
         encoder.extend(stage(4 * c, 8 * c, 2, n, None, true, device));
+        let widths = [w, c, 2 * c, 4 * c, 8 * c, 4 * c, 2 * c, c];
+        let context = match self.context {
+            0 => vec![],
+            k => widths
+                .map(|cin| LinearConfig::new(k, cin).with_bias(false).with_initializer(Initializer::Zeros).init(device))
+                .into(),
+        };
         Fcn {
             stem,
             encoder,
+            context,
             bottleneck: stage(8 * c, 4 * c, 1, n, None, true, device),
             up1: stage(4 * c, 2 * c, 1, n, None, true, device),
             up2: stage(2 * c, c, 1, n, None, true, device),
@@ -421,6 +475,7 @@ impl FcnConfig {
             + stage(4 * c, 2 * c, px(4), 2 * c)
             + stage(2 * c, c, px(2), c)
             + stage(c, st * st, px(1), head_mid)
+            + self.context as u64 * (w + 22 * c)
     }
 }
 
@@ -429,6 +484,12 @@ impl Fcn {
     #[cfg(test)]
     pub(crate) fn with_leak(self, leak: f32) -> Self {
         Self { leak, ..self }
+    }
+
+    /// The same weights without the bias maps (tests compare the two).
+    #[cfg(test)]
+    pub(crate) fn without_context(self) -> Self {
+        Self { context: vec![], ..self }
     }
 
     /// This network with the output convolution's bias fixed at `q`: set to
@@ -455,7 +516,7 @@ impl Fcn {
 
     /// [`Self::forward`] in the given layout (tests compare the two).
     pub fn forward_in(&self, x: Tensor<4>, layout: ChannelOrder) -> Tensor<3> {
-        self.forward_prepared(layout.prepare(x, self.stride), layout)
+        self.forward_prepared(self.prepare(x, layout), layout)
     }
 
     /// The patch size this network folds its input by ([`FcnConfig::stride`]).
@@ -463,9 +524,26 @@ impl Fcn {
         self.stride
     }
 
-    /// [`Self::forward_in`] of an input already [`ChannelOrder::prepare`]d
-    /// (two networks of the same stride share one preparation).
-    pub(super) fn forward_prepared(&self, x: Tensor<4>, layout: ChannelOrder) -> Tensor<3> {
+    /// Its [`FcnConfig::context`]: the input channels every stage reads.
+    pub fn context_channels(&self) -> usize {
+        self.context.first().map_or(0, |l| l.weight.dims()[0])
+    }
+
+    /// `x` (`[batch, in_channels, H, W]`) in `layout`, folded by the
+    /// stride, with its context channels read at the first pixel (they are
+    /// the same at every pixel). Two networks of the same stride and
+    /// context share one.
+    pub fn prepare(&self, x: Tensor<4>, layout: ChannelOrder) -> Prepared {
+        let k = self.context_channels();
+        let context = (k > 0).then(|| {
+            let [b, c, _, _] = x.dims();
+            x.clone().narrow(1, c - k, k).narrow(2, 0, 1).narrow(3, 0, 1).reshape([b, k])
+        });
+        Prepared { x: layout.prepare(x, self.stride), context }
+    }
+
+    /// [`Self::forward_in`] of an input already [`Self::prepare`]d.
+    pub(super) fn forward_prepared(&self, x: Prepared, layout: ChannelOrder) -> Tensor<3> {
         self.forward_observed(x, layout, &mut |_, _| {})
     }
 
@@ -473,12 +551,18 @@ impl Fcn {
     /// ReLU layer, in order ([`super::activity`]).
     pub(super) fn forward_observed(
         &self,
-        x: Tensor<4>,
+        input: Prepared,
         layout: ChannelOrder,
         observe: &mut dyn FnMut(LayerId, &Tensor<4>),
     ) -> Tensor<3> {
         let act = Activation::relu_with_slope(self.leak);
-        let mut x = layout.conv(&self.stem, x, None, act);
+        // Stage `k`'s input plus its context bias.
+        let context = input.context;
+        let bias = |k: usize, x: Tensor<4>| match (&context, self.context.get(k)) {
+            (Some(v), Some(map)) => x + layout.per_position(map.forward(v.clone())),
+            _ => x,
+        };
+        let mut x = layout.conv(&self.stem, input.x, None, act);
         observe(LayerId { stage: "stem", block: 0, layer: "out" }, &x);
         let mut block = |stage: &'static str, i: usize, b: &Block, x: Tensor<4>| {
             b.forward(x, layout, act, &mut |layer, y| observe(LayerId { stage, block: i, layer }, y))
@@ -487,19 +571,25 @@ impl Fcn {
         let n = self.encoder.len() / 4;
         let mut skips = vec![];
         for (i, b) in self.encoder.iter().enumerate() {
+            if i % n == 0 {
+                x = bias(i / n, x);
+            }
             x = block("encoder", i, b, x);
             if self.skips && (i + 1) % n == 0 && i + 1 < self.encoder.len() {
                 skips.push(x.clone());
             }
         }
+        x = bias(4, x);
         for (i, b) in self.bottleneck.iter().enumerate() {
             x = block("bottleneck", i, b, x);
         }
-        for (name, stage) in [("up1", &self.up1), ("up2", &self.up2), ("head", &self.head)] {
+        for (k, (name, stage)) in [("up1", &self.up1), ("up2", &self.up2), ("head", &self.head)].into_iter().enumerate()
+        {
             x = layout.upsample2(x);
             if let Some(skip) = skips.pop() {
                 x = x + skip;
             }
+            x = bias(5 + k, x);
             for (i, b) in stage.iter().enumerate() {
                 x = block(name, i, b, x);
             }
@@ -513,6 +603,14 @@ impl Fcn {
         };
         x.reshape([batch, h, w])
     }
+}
+
+/// A network input ready for [`Fcn::forward_prepared`]: the image in the
+/// layers' layout and the context channels ([`FcnConfig::context`]).
+#[derive(Clone, Debug)]
+pub struct Prepared {
+    x: Tensor<4>,
+    context: Option<Tensor<2>>,
 }
 
 /// Bilinear ×2, half-pixel mapping (PyTorch's `align_corners=False`, burn's

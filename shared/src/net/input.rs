@@ -8,6 +8,10 @@ use crate::camera::Resolution;
 use crate::render::Frame;
 use crate::world::BlockColour;
 
+/// The image's channels, first in every input; the rest (the held-block
+/// channel, the RM one-hot) are the same at every pixel.
+pub const RGB_CHANNELS: usize = 3;
+
 /// Which channels a network reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -22,7 +26,7 @@ pub struct InputSpec {
 
 impl InputSpec {
     pub fn channels(&self) -> usize {
-        3 + usize::from(self.held_channel) + self.rm_states
+        RGB_CHANNELS + usize::from(self.held_channel) + self.rm_states
     }
 
     /// Floats per observation.

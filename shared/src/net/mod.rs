@@ -126,10 +126,10 @@ impl PickPlaceNet {
     /// `x`: `[batch, C, H, W]` → (pick, place) Q values, each `[batch, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> (Tensor<3>, Tensor<3>) {
         let layout = fcn::ChannelOrder::of(&x.device());
-        let stride = self.pick.stride();
-        assert_eq!(stride, self.place.stride(), "both heatmaps' networks fold their input alike");
+        let alike = |f: &Fcn| (f.stride(), f.context_channels());
+        assert_eq!(alike(&self.pick), alike(&self.place), "both heatmaps' networks read their input alike");
         // One reordering of the input for both networks.
-        let x = layout.prepare(x, stride);
+        let x = self.pick.prepare(x, layout);
         (self.pick.forward_prepared(x.clone(), layout), self.place.forward_prepared(x, layout))
     }
 
@@ -262,6 +262,47 @@ mod tests {
         assert_eq!(serde_json::from_str::<FcnConfig>(&json).expect("read back"), leaky);
         // Both layouts compute it alike (tests/nhwc_layout.rs), and the
         // kernels' tests check its values and gradient.
+    }
+
+    #[test]
+    fn context_biases_every_stage_and_starts_as_the_network_without() {
+        let device = Device::flex();
+        let base = NetPreset::Cpu.fcn(7, Resolution::PAPER).with_leaky_relu(Some(0.1));
+        // An older config has no context and writes none.
+        let old: FcnConfig = serde_json::from_str(r#"{"in_channels": 7, "base": 8, "stride": 4}"#).expect("config");
+        assert_eq!(old.context, 0);
+        assert!(!serde_json::to_string(&old).expect("json").contains("context"), "written as before");
+        let with = base.clone().with_context(4);
+        let json = serde_json::to_string(&with).expect("json");
+        assert_eq!(serde_json::from_str::<FcnConfig>(&json).expect("read back"), with);
+        // Eight stages, each reading the 4 channels into its input width:
+        // 4 · (8 + 22 · 8) multiply-accumulates an image.
+        assert_eq!(with.macs(160, 320), base.macs(160, 320) + 4 * (8 + 22 * 8));
+        assert!(with.clone().with_context(8).check_input(320, 160).expect_err("8 of 7").contains("context"));
+        // A fresh network with context is the network without: its bias
+        // maps start at zero.
+        let conditioned = PickPlaceNet::new(&with, &device);
+        assert_eq!(conditioned.pick.context_channels(), 4);
+        let plain = PickPlaceNet {
+            pick: conditioned.pick.clone().without_context(),
+            place: conditioned.place.clone().without_context(),
+        };
+        assert_eq!(plain.pick.context_channels(), 0);
+        let x = Tensor::<4>::random([2, 7, 160, 320], burn::tensor::Distribution::Default, &device);
+        // Every layer's activity, not Q (a fresh output layer is zero).
+        let layers = |net: &PickPlaceNet| activity::activity(&net.pick, x.clone());
+        assert_eq!(layers(&conditioned), layers(&plain), "zero bias maps: the network without");
+        let q = |net: &PickPlaceNet| net.forward(x.clone()).0.into_data().try_into_vec::<f32>().expect("f32");
+        // Its weights hold 8 more tensors, which a checkpoint round-trips.
+        let bytes = checkpoint::weights_bytes(&conditioned);
+        let back = checkpoint::load_weights(&with, &bytes, &device).expect("loads");
+        assert_eq!(q(&back), q(&conditioned));
+        // Weights with and without bias maps do not load into each other.
+        let into_plain = checkpoint::load_weights(&base, &bytes, &device).map(|_| ()).expect_err("unused tensors");
+        assert!(into_plain.to_string().contains("pick.context.0.weight"), "{into_plain}");
+        let into_conditioned = checkpoint::load_weights(&with, &checkpoint::weights_bytes(&plain), &device);
+        let err = into_conditioned.map(|_| ()).expect_err("missing tensors").to_string();
+        assert!(err.contains("Missing") && err.contains("incompatible build"), "{err}");
     }
 
     #[test]

@@ -26,8 +26,9 @@ pub const CONFIG_FORMAT: &str = "dqrm-run-config";
 /// version 8 `demo_margin_radius` (0: the demonstrated pixel alone, the
 /// same) and `stem` (none: the base width, the same); version 9
 /// `leaky_relu` (none: ReLUs, the same); version 10 `place` (the cup,
-/// the same).
-pub const CONFIG_VERSION: u32 = 10;
+/// the same); version 11 `stage_context` (off: the first layer alone, the
+/// same).
+pub const CONFIG_VERSION: u32 = 11;
 
 /// Fields whose command-line default is not what a trainer of an earlier
 /// version did when a file lacks them: (field, the version whose default
@@ -158,13 +159,20 @@ mod tests {
         let v9 = r#"{"format": "dqrm-run-config", "version": 9, "task": "kitting", "leaky_relu": 0.1}"#;
         let read = from_json(v9).expect("a version 9 file");
         assert_eq!((read.leaky_relu, read.place), (Some(0.1), PlaceAnchor::Cup));
+        // Version 11's from a version 10 file: the first layer alone reads
+        // the RM state; with it, every stage reads the 1 + 7 constant channels.
+        let v10 = r#"{"format": "dqrm-run-config", "version": 10, "task": "kitting", "place": "block"}"#;
+        let read = from_json(v10).expect("a version 10 file");
+        assert_eq!((read.stage_context, read.fcn(11).context), (false, 0));
+        let v11 = r#"{"format": "dqrm-run-config", "version": 11, "task": "kitting", "stage_context": true}"#;
+        assert_eq!(from_json(v11).expect("a version 11 file").fcn(11).context, 8);
     }
 
     #[test]
     fn foreign_newer_or_unknown_configs_are_clear_errors() {
         let err = |text: &str| format!("{:#}", from_json(text).expect_err("refused"));
         assert!(err(r#"{"format":"other","task":"stack"}"#).contains("is not \"dqrm-run-config\""));
-        assert!(err(r#"{"version":11,"task":"stack"}"#).contains("newer than this trainer"));
+        assert!(err(r#"{"version":12,"task":"stack"}"#).contains("newer than this trainer"));
         assert!(err(r#"{"task":"stack","warp_drive":true}"#).contains("warp_drive"));
         assert!(err(r#"{"seed":1}"#).contains("no task"));
     }
