@@ -92,10 +92,15 @@ pub struct Catalog {
 }
 
 impl Catalog {
+    /// The server's runs; a chosen run no longer among them (its folder
+    /// deleted) is unchosen, with its lists.
     pub fn set_runs(&mut self, list: RunList) {
         self.server = Server::Connected;
         self.runs = list.runs;
         self.unreadable = list.unreadable;
+        if !self.run.is_empty() && !self.runs.iter().any(|r| r.name == self.run) {
+            self.select_run(String::new());
+        }
     }
 
     /// No server: the bundled runs stand in.
@@ -239,7 +244,8 @@ mod tests {
     }
 
     /// The run list asked for again (the page's ↻) lists the new runs and
-    /// keeps the run chosen and its lists; only a connected page asks.
+    /// keeps the run chosen and its lists, unless the run is gone; only a
+    /// connected page asks.
     #[test]
     fn a_refreshed_run_list_keeps_the_chosen_run_and_its_lists() {
         use dqrm_shared::camera::Resolution;
@@ -266,6 +272,9 @@ mod tests {
         let names: Vec<String> = catalog.run_options().into_iter().map(|(v, _)| v).collect();
         assert_eq!(names, ["", "a", "b"]);
         assert_eq!((catalog.run.as_str(), catalog.episodes.len()), ("a", 1));
+        // Run "a" deleted from the disk: the list no longer chooses it.
+        catalog.set_runs(RunList { runs: vec![run("b")], unreadable: vec![] });
+        assert_eq!((catalog.run.as_str(), catalog.episodes.len()), ("", 0));
         catalog.set_shipped(ShippedRuns { format: String::new(), version: 1, runs: vec![] });
         assert!(!catalog.server.is_connected(), "the bundled runs are all there is");
     }

@@ -66,13 +66,23 @@ pub async fn load_lists(lab: &Shared) {
 }
 
 /// The server's run list again, keeping what is selected: runs started
-/// since the page loaded appear (with no server, there is none to ask).
+/// since the page loaded appear, and a chosen run since deleted is
+/// unchosen, its curves' stream closed (with no server, there is none to
+/// ask).
 pub fn refresh_runs(lab: &Shared) {
     if !lab.app.borrow().catalog.server.is_connected() {
         return;
     }
     let lab = lab.clone();
-    spawn(async move { load_runs(&lab).await });
+    spawn(async move {
+        load_runs(&lab).await?;
+        if lab.app.borrow().catalog.run.is_empty() {
+            if let Some(old) = lab.stream.borrow_mut().take() {
+                old.close();
+            }
+        }
+        Ok(())
+    });
 }
 
 /// The server's run list into the catalog (the page connected).
