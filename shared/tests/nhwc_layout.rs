@@ -81,6 +81,14 @@ fn both_layouts_give_the_same_gradients() {
         let net = net.init(&device).map(&mut Shake).map(&mut Leaves);
         let (a, b) = (grads(&net, &x, &weights, ChannelOrder::Nhwc), grads(&net, &x, &weights, ChannelOrder::Nchw));
         assert_eq!(a.len(), b.len());
+        if context > 0 {
+            // The eight bias maps, visited last, are trained: each gets a
+            // gradient that is not zero.
+            let plain = cpu(6).with_stride(stride).with_leaky_relu(leaky).init(&device);
+            let n = grads(&plain.map(&mut Leaves), &x, &weights, ChannelOrder::Nhwc).len();
+            assert_eq!(a.len(), n + 8);
+            assert!(a[n..].iter().all(|g| g.iter().any(|&v| v != 0.0)), "bias maps with a zero gradient");
+        }
         for (i, (ga, gb)) in a.into_iter().zip(b).enumerate() {
             assert_close(ga, gb, 1e-3, &format!("stride {stride}, leaky {leaky:?}, context {context}, parameter {i}"));
         }
