@@ -120,6 +120,11 @@ fn the_description_holds_the_whole_policy_and_version_1_needs_its_rm() {
     let loaded = read.load(&bytes, &device).expect("loads");
     let maps = |n: &PickPlaceNet| n.heatmaps(&spec, input(&spec), &device);
     assert_eq!(maps(&loaded), maps(&conditioned));
+    // A description whose network reads more context channels than the
+    // input has (RGB are not context) is refused before any weights load.
+    let json = meta.to_json().replace("\"context\": 3", "\"context\": 4");
+    let err = CheckpointMeta::from_json(&json).expect_err("4 of 3");
+    assert!(matches!(&err, CheckpointError::Parse(why) if why.contains("4 context channels")), "{err}");
     // A version 1 description (the shipped stacking run's until 2026-12-17):
     // no RM, no masking, no stride; the reader passes the RM and masking its
     // folder had, and the network has stride 1.
