@@ -334,6 +334,11 @@ impl TrainConfig {
             self.leaky_relu.is_none_or(|a| a > 0.0 && a < 1.0),
             "--leaky-relu must lie strictly between 0 and 1 (the slope below zero, e.g. 0.1)",
         )?;
+        check(
+            !self.stage_context || self.held_channel() || self.variant.sees_rm_state(),
+            "--stage-context reads the held-block channel and the RM one-hot, and this task and variant have neither: \
+             drop it, or use --variant dqrm or dqn_as",
+        )?;
         check(self.train_every >= 1, "--train-every must be at least 1")?;
         check(self.demo_buffer >= 1 && self.explore_buffer >= 1, "buffer capacities must be at least 1")?;
         check(self.eval_every >= 1 && self.eval_episodes >= 1, "--eval-every and --eval-episodes must be at least 1")?;
@@ -360,5 +365,22 @@ pub fn parse_order(s: &str) -> Result<OracleOrder, String> {
         "fixed" => Ok(OracleOrder::Fixed),
         "arbitrary" => Ok(OracleOrder::Arbitrary),
         _ => Err(format!("unknown order {s:?}; use fixed or arbitrary")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stage_context_needs_a_channel_that_is_the_same_at_every_pixel() {
+        let with = |task, variant| TrainConfig { stage_context: true, variant, ..TrainConfig::defaults(task) };
+        assert!(with(TaskKind::Stack, RewardScheme::Dqrm).validate().is_ok(), "the RM one-hot");
+        assert!(with(TaskKind::Kitting, RewardScheme::DqnRs).validate().is_ok(), "the held-block channel");
+        let err = with(TaskKind::Stack, RewardScheme::DqnRs).validate().expect_err("neither");
+        assert!(err.contains("--stage-context") && err.contains("--variant dqrm"), "{err}");
+        // The network reads them all: 1 + 7 in kitting DQRM (3 + 8 inputs).
+        assert_eq!(with(TaskKind::Kitting, RewardScheme::Dqrm).fcn(11).context, 8);
+        assert_eq!(TrainConfig::defaults(TaskKind::Kitting).fcn(11).context, 0, "off by default");
     }
 }

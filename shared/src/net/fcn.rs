@@ -9,6 +9,7 @@ use burn::prelude::*;
 use burn::tensor::activation;
 use serde::{Deserialize, Serialize};
 
+use super::input::RGB_CHANNELS;
 use super::nhwc;
 use dqrm_kernels::Activation;
 
@@ -162,8 +163,9 @@ impl FcnConfig {
         if !matches!(self.stride, 1 | 2 | 4) {
             return Err(format!("stride {}: the network takes 1, 2 or 4 (--stride)", self.stride));
         }
-        if self.context > self.in_channels {
-            return Err(format!("{} context channels of {} inputs", self.context, self.in_channels));
+        let constant = self.in_channels.saturating_sub(RGB_CHANNELS);
+        if self.context > constant {
+            return Err(format!("{} context channels of {constant} constant inputs (RGB are not)", self.context));
         }
         let cell = 8 * self.stride as u32;
         if !(w.is_multiple_of(cell) && h.is_multiple_of(cell)) {

@@ -278,7 +278,9 @@ mod tests {
         // Eight stages, each reading the 4 channels into its input width:
         // 4 · (8 + 22 · 8) multiply-accumulates an image.
         assert_eq!(with.macs(160, 320), base.macs(160, 320) + 4 * (8 + 22 * 8));
-        assert!(with.clone().with_context(8).check_input(320, 160).expect_err("8 of 7").contains("context"));
+        assert!(with.check_input(320, 160).is_ok());
+        let err = with.clone().with_context(5).check_input(320, 160).expect_err("5 of 4 constant");
+        assert!(err.contains("5 context channels of 4"), "{err}");
         // A fresh network with context is the network without: its bias
         // maps start at zero.
         let conditioned = PickPlaceNet::new(&with, &device);
@@ -292,11 +294,10 @@ mod tests {
         // Every layer's activity, not Q (a fresh output layer is zero).
         let layers = |net: &PickPlaceNet| activity::activity(&net.pick, x.clone());
         assert_eq!(layers(&conditioned), layers(&plain), "zero bias maps: the network without");
-        let q = |net: &PickPlaceNet| net.forward(x.clone()).0.into_data().try_into_vec::<f32>().expect("f32");
-        // Its weights hold 8 more tensors, which a checkpoint round-trips.
+        // Its weights hold 8 more tensors, which load back (the round trip
+        // of trained values is tests/checkpoint.rs's).
         let bytes = checkpoint::weights_bytes(&conditioned);
-        let back = checkpoint::load_weights(&with, &bytes, &device).expect("loads");
-        assert_eq!(q(&back), q(&conditioned));
+        checkpoint::load_weights(&with, &bytes, &device).expect("loads");
         // Weights with and without bias maps do not load into each other.
         let into_plain = checkpoint::load_weights(&base, &bytes, &device).map(|_| ()).expect_err("unused tensors");
         assert!(into_plain.to_string().contains("pick.context.0.weight"), "{into_plain}");

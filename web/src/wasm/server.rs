@@ -88,7 +88,8 @@ pub fn refresh_runs(lab: &Shared) {
 /// The server's run list into the catalog (the page connected).
 async fn load_runs(lab: &Shared) -> Result<(), String> {
     let list = get_json::<RunList>("/api/runs").await.map_err(text)?;
-    lab.change(Dirty::LISTS, |app| app.catalog.set_runs(list));
+    // CHARTS too: a chosen run gone from the list is unchosen, its curves cleared.
+    lab.change(Dirty::LISTS | Dirty::CHARTS, |app| app.catalog.set_runs(list));
     Ok(())
 }
 
