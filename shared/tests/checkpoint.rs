@@ -124,7 +124,11 @@ fn the_description_holds_the_whole_policy_and_version_1_needs_its_rm() {
     // input has (RGB are not context) is refused before any weights load.
     let json = meta.to_json().replace("\"context\": 3", "\"context\": 4");
     let err = CheckpointMeta::from_json(&json).expect_err("4 of 3");
-    assert!(matches!(&err, CheckpointError::Parse(why) if why.contains("4 context channels")), "{err}");
+    assert!(matches!(&err, CheckpointError::Parse(why) if why.contains("4 context channels of 3")), "{err}");
+    // So is one whose stride the network does not take (it would panic).
+    let json = meta.to_json().replace("\"stride\": 1", "\"stride\": 3");
+    let err = CheckpointMeta::from_json(&json).expect_err("stride 3");
+    assert!(matches!(&err, CheckpointError::Parse(why) if why.contains("1, 2 or 4")), "{err}");
     // A version 1 description (the shipped stacking run's until 2026-12-17):
     // no RM, no masking, no stride; the reader passes the RM and masking its
     // folder had, and the network has stride 1.

@@ -5,7 +5,6 @@ use std::path::PathBuf;
 
 use dqrm_shared::camera::Resolution;
 use dqrm_shared::env::{PlaceAnchor, PAPER_HORIZON};
-use dqrm_shared::net::input::RGB_CHANNELS;
 use dqrm_shared::net::NetPreset;
 use dqrm_shared::rm::{RewardScheme, PAPER_GAMMA};
 use dqrm_shared::task::{OracleOrder, TaskKind};
@@ -297,10 +296,9 @@ impl TrainConfig {
     /// The network of each heatmap for `in_channels` inputs.
     pub fn fcn(&self, in_channels: usize) -> dqrm_shared::net::FcnConfig {
         let fcn = self.preset.fcn(in_channels, self.resolution());
-        fcn.overridden(self.base, self.blocks, self.skips, self.stride)
-            .with_stem(self.stem)
-            .with_leaky_relu(self.leaky_relu)
-            .with_context(if self.stage_context { in_channels.saturating_sub(RGB_CHANNELS) } else { 0 })
+        let fcn = fcn.overridden(self.base, self.blocks, self.skips, self.stride);
+        let context = if self.stage_context { fcn.constant_channels() } else { 0 };
+        fcn.with_stem(self.stem).with_leaky_relu(self.leaky_relu).with_context(context)
     }
 
     /// The paper gives DQN the held-block channel in kitting only.

@@ -186,12 +186,11 @@ impl CheckpointMeta {
         if meta.net.in_channels != meta.input.channels() {
             return Err(CheckpointError::Channels { expected: meta.input.channels(), found: meta.net.in_channels });
         }
-        let constant = meta.input.channels() - super::input::RGB_CHANNELS;
-        if meta.net.context > constant {
-            let why = format!("the network reads {} context channels; its input has {constant}", meta.net.context);
-            return Err(CheckpointError::Parse(why));
-        }
-        meta.input.resolution.validate().map_err(|e| CheckpointError::Parse(e.to_string()))?;
+        let res = meta.input.resolution;
+        res.validate().map_err(|e| CheckpointError::Parse(e.to_string()))?;
+        // The network's own check (stride, sides, context channels), so a
+        // hostile description is an error here, not a panic in the forward pass.
+        meta.net.check_input(res.width, res.height).map_err(CheckpointError::Parse)?;
         Ok(meta)
     }
 

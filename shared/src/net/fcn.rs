@@ -133,6 +133,12 @@ impl FcnConfig {
         Activation::relu_with_slope(self.leaky_relu.unwrap_or(0.0))
     }
 
+    /// The inputs that are the same at every pixel (all but RGB): what
+    /// [`Self::context`] may read.
+    pub fn constant_channels(&self) -> usize {
+        self.in_channels.saturating_sub(RGB_CHANNELS)
+    }
+
     /// Units of the first layer.
     pub fn stem_width(&self) -> usize {
         self.stem.unwrap_or(self.base)
@@ -163,7 +169,7 @@ impl FcnConfig {
         if !matches!(self.stride, 1 | 2 | 4) {
             return Err(format!("stride {}: the network takes 1, 2 or 4 (--stride)", self.stride));
         }
-        let constant = self.in_channels.saturating_sub(RGB_CHANNELS);
+        let constant = self.constant_channels();
         if self.context > constant {
             return Err(format!("{} context channels of {constant} constant inputs (RGB are not)", self.context));
         }
@@ -535,7 +541,7 @@ impl Fcn {
     /// stride, with its context channels read at the first pixel (they are
     /// the same at every pixel). Two networks of the same stride and
     /// context share one.
-    pub fn prepare(&self, x: Tensor<4>, layout: ChannelOrder) -> Prepared {
+    pub(super) fn prepare(&self, x: Tensor<4>, layout: ChannelOrder) -> Prepared {
         let k = self.context_channels();
         let context = (k > 0).then(|| {
             let [b, c, _, _] = x.dims();
@@ -610,7 +616,7 @@ impl Fcn {
 /// A network input ready for [`Fcn::forward_prepared`]: the image in the
 /// layers' layout and the context channels ([`FcnConfig::context`]).
 #[derive(Clone, Debug)]
-pub struct Prepared {
+pub(super) struct Prepared {
     x: Tensor<4>,
     context: Option<Tensor<2>>,
 }

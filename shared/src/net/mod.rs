@@ -230,6 +230,8 @@ mod tests {
         // wider stem and head, 213.6 MMACs per image become 22.8.
         let at = |s| NetPreset::Cpu.fcn(6, Resolution::PAPER).with_stride(s).macs(160, 320);
         assert_eq!([at(1), at(4)], [213_606_400, 22_835_200]);
+        // Kitting DQRM's 11 inputs (RGB, the held block, 7 RM states).
+        assert_eq!(NetPreset::Cpu.fcn(11, Resolution::PAPER).macs(160, 320), 24_883_200);
     }
 
     #[test]
