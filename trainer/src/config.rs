@@ -149,6 +149,15 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 10)]
     #[serde(default)]
     pub lr_warmup: u64,
+    /// The learning rate at the last batch update: after the warm-up it
+    /// falls linearly from `lr` to this over the rest of `--batch-steps`
+    /// (CleanRL's `anneal_lr`, to a floor), e.g. 1e-4. None (default; the
+    /// paper) keeps `lr` to the end. The schedule is a function of the
+    /// batch step and the budget, so a resumed run follows it on; a resume
+    /// with a longer `--batch-steps` stretches what is left of it.
+    #[arg(long, value_name = "LR")]
+    #[serde(default)]
+    pub lr_final: Option<f64>,
     /// Batch size (the paper: 64), half from each buffer.
     #[arg(long, default_value_t = 64)]
     pub batch_size: usize,
@@ -261,13 +270,18 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
-    /// The learning rate of batch update `step` (0-based): [`Self::lr`]
-    /// after [`Self::lr_warmup`] updates, rising linearly before.
+    /// The learning rate of batch update `step` (0-based): rising linearly
+    /// to [`Self::lr`] over [`Self::lr_warmup`] updates, then [`Self::lr`],
+    /// or with [`Self::lr_final`] falling linearly to it at the last of
+    /// [`Self::batch_steps`].
     pub fn lr_at(&self, step: u64) -> f64 {
-        if step >= self.lr_warmup {
-            return self.lr;
+        if step < self.lr_warmup {
+            return self.lr * (step + 1) as f64 / self.lr_warmup as f64;
         }
-        self.lr * (step + 1) as f64 / self.lr_warmup as f64
+        let Some(last) = self.lr_final else { return self.lr };
+        let span = self.batch_steps.saturating_sub(self.lr_warmup + 1).max(1);
+        let done = ((step - self.lr_warmup) as f64 / span as f64).min(1.0);
+        self.lr + (last - self.lr) * done
     }
 
     /// Every field at its command-line default, for `task`: what a
@@ -326,6 +340,10 @@ impl TrainConfig {
             "--double-q needs a target network to value the online network's choice: add --target-update-every N (e.g. 20)",
         )?;
         check(self.lr > 0.0 && self.lr.is_finite(), "--lr must be positive")?;
+        check(
+            self.lr_final.is_none_or(|f| f > 0.0 && f.is_finite()),
+            "--lr-final must be positive (the learning rate at the last batch update, e.g. 1e-4)",
+        )?;
         check(self.batch_size >= 2, "--batch-size must be at least 2")?;
         check(self.stem != Some(0), "--stem must be at least 1 (units of the first layer)")?;
         check(
@@ -380,5 +398,21 @@ mod tests {
         // The network reads them all: 1 + 7 in kitting DQRM (3 + 8 inputs).
         assert_eq!(with(TaskKind::Kitting, RewardScheme::Dqrm).fcn(11).context, 8);
         assert_eq!(TrainConfig::defaults(TaskKind::Kitting).fcn(11).context, 0, "off by default");
+    }
+
+    #[test]
+    fn the_learning_rate_warms_up_then_holds_or_falls_to_its_floor() {
+        let config =
+            TrainConfig { lr: 1e-3, lr_warmup: 10, batch_steps: 111, ..TrainConfig::defaults(TaskKind::Stack) };
+        let rates = |c: &TrainConfig| [0, 4, 9, 10, 60, 110, 500].map(|s| c.lr_at(s));
+        let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(a, b)| (a - b).abs() < 1e-12);
+        let held = rates(&config);
+        assert!(close(&held, &[1e-4, 5e-4, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3]), "{held:?}");
+        let annealed = rates(&TrainConfig { lr_final: Some(1e-4), ..config.clone() });
+        assert!(close(&annealed, &[1e-4, 5e-4, 1e-3, 1e-3, 5.5e-4, 1e-4, 1e-4]), "{annealed:?}");
+        let no_warmup = TrainConfig { lr_warmup: 0, lr_final: Some(1e-4), ..config.clone() };
+        assert!(close(&[no_warmup.lr_at(0), no_warmup.lr_at(110)], &[1e-3, 1e-4]));
+        let bad = TrainConfig { lr_final: Some(0.0), ..config };
+        assert!(bad.validate().expect_err("a zero floor").contains("--lr-final"));
     }
 }

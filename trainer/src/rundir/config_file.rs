@@ -27,8 +27,8 @@ pub const CONFIG_FORMAT: &str = "dqrm-run-config";
 /// same) and `stem` (none: the base width, the same); version 9
 /// `leaky_relu` (none: ReLUs, the same); version 10 `place` (the cup,
 /// the same); version 11 `stage_context` (off: the first layer alone, the
-/// same).
-pub const CONFIG_VERSION: u32 = 11;
+/// same); version 12 `lr_final` (none: `lr` to the end, the same).
+pub const CONFIG_VERSION: u32 = 12;
 
 /// Fields whose command-line default is not what a trainer of an earlier
 /// version did when a file lacks them: (field, the version whose default
@@ -115,7 +115,7 @@ mod tests {
         config.seed = 7;
         config.skips = Some(false);
         let text = to_json(&config);
-        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 11"));
+        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 12"));
         assert_eq!(from_json(&text).expect("today's file"), config);
         // Version 1, before `skips` existed.
         let v1 = r#"{"task": "stack", "variant": "dqn_rs", "seed": 3, "lr": 0.001}"#;
@@ -165,14 +165,15 @@ mod tests {
         let read = from_json(v10).expect("a version 10 file");
         assert_eq!((read.stage_context, read.fcn(11).context), (false, 0));
         let v11 = r#"{"format": "dqrm-run-config", "version": 11, "task": "kitting", "stage_context": true}"#;
-        assert_eq!(from_json(v11).expect("a version 11 file").fcn(11).context, 8);
+        let read = from_json(v11).expect("a version 11 file");
+        assert_eq!((read.fcn(11).context, read.lr_final), (8, None));
     }
 
     #[test]
     fn foreign_newer_or_unknown_configs_are_clear_errors() {
         let err = |text: &str| format!("{:#}", from_json(text).expect_err("refused"));
         assert!(err(r#"{"format":"other","task":"stack"}"#).contains("is not \"dqrm-run-config\""));
-        assert!(err(r#"{"version":12,"task":"stack"}"#).contains("newer than this trainer"));
+        assert!(err(r#"{"version":13,"task":"stack"}"#).contains("newer than this trainer"));
         assert!(err(r#"{"task":"stack","warp_drive":true}"#).contains("warp_drive"));
         assert!(err(r#"{"seed":1}"#).contains("no task"));
     }
