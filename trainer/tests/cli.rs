@@ -100,6 +100,14 @@ fn bad_arguments_are_rejected_with_a_reason() {
     assert!(stderr(&out).contains("--leaky-relu must lie strictly between 0 and 1"), "{}", stderr(&out));
     // None of the refused runs left a folder behind.
     assert!(!runs_dir.exists(), "refused settings created {}", runs_dir.display());
+    // Nor does a run that fails once created, before its first record.
+    let missing = runs_dir.join("no-such-classifier");
+    let args = ["train", "--task", "stack", "--demos", "1", "--labels", "learned", "--runs-dir", runs];
+    let out = trainer(&[&args[..], &["--classifier", missing.to_str().expect("utf-8")]].concat());
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("nothing was trained: removed the new run folder"), "{}", stderr(&out));
+    let left: Vec<_> = std::fs::read_dir(&runs_dir).expect("the runs folder").collect();
+    assert!(left.is_empty(), "a failed run left {left:?}");
     assert!(trainer(&["--help"]).status.success());
 }
 

@@ -56,7 +56,17 @@ pub fn run(args: Args) -> Result<()> {
         }
         false => None,
     };
-    let summary = train(&config, &run_dir, resume)?;
+    let summary = match train(&config, &run_dir, resume) {
+        // A new run that failed before its first record (its demonstrations,
+        // its classifier, its device) holds nothing to keep: a lab would list it.
+        Err(e) if !resume && run_dir.never_recorded() => {
+            std::fs::remove_dir_all(&run_dir.root)?;
+            return Err(
+                e.context(format!("nothing was trained: removed the new run folder {}", run_dir.root.display()))
+            );
+        }
+        other => other?,
+    };
     let e = &summary.final_eval;
     println!(
         "{} {}: greedy success {:.0}% on {} test seeds (mean return {:.3}) after {} batch steps, {} episodes, {:.0} s -> {}",

@@ -116,6 +116,11 @@ impl RunDir {
         self.root.join(METRICS_FILE)
     }
 
+    /// Whether the run has written no metric record yet.
+    pub fn never_recorded(&self) -> bool {
+        fs::metadata(self.metrics_path()).map_or(true, |m| m.len() == 0)
+    }
+
     pub fn episodes_dir(&self) -> PathBuf {
         self.root.join(EPISODES_DIR)
     }
