@@ -60,10 +60,14 @@ pub fn run(args: Args) -> Result<()> {
         // A new run that failed before its first record (its demonstrations,
         // its classifier, its device) holds nothing to keep: a lab would list it.
         Err(e) if !resume && run_dir.never_recorded() => {
-            std::fs::remove_dir_all(&run_dir.root)?;
-            return Err(
-                e.context(format!("nothing was trained: removed the new run folder {}", run_dir.root.display()))
-            );
+            let folder = run_dir.root.display();
+            let what = match std::fs::remove_dir_all(&run_dir.root) {
+                Ok(()) => format!("nothing was trained: removed the new run folder {folder}"),
+                Err(why) => {
+                    format!("nothing was trained, and the new run folder {folder} could not be removed ({why})")
+                }
+            };
+            return Err(e.context(what));
         }
         other => other?,
     };
