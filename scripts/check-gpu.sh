@@ -1,16 +1,31 @@
 #!/usr/bin/env bash
-# The trainer with burn's wgpu backend (`--features gpu`): what a GPU user
-# builds, linted as it compiles (clippy -D warnings), then trained and
-# evaluated on whatever adapter wgpu finds: Mesa's software Vulkan
-# (lavapipe, Debian's mesa-vulkan-drivers) on a machine without a GPU. Kept
-# out of scripts/test.sh because compiling wgpu and cubecl for the test
-# build ran 9¾ minutes on two cores here and had not ended.
+# The trainer with burn's wgpu backend (`--features gpu`), linted as it
+# compiles (clippy -D warnings), then trained and evaluated on whatever
+# adapter wgpu finds: Mesa's software Vulkan (lavapipe, Debian's
+# mesa-vulkan-drivers) on a machine without a GPU (trainer/tests/gpu.rs).
+# A step of scripts/test.sh, after the workspace's tests: it reuses their
+# build. The build's features and the GPU crates' opt-level are set so
+# that only what the GPU adds is compiled again (trainer/Cargo.toml,
+# scripts/gpu-build.toml).
 source "$(dirname "$0")/common.sh"
 cd "$(dirname "$0")/.."
 ensure_toolchain
 apt_install mesa-vulkan-drivers
+# Features that `--features gpu` would change in a crate the CPU build has
+# (each one compiles that crate and all above it again): burn's own crates
+# only, unless a dependency's update added another (trainer/Cargo.toml).
+features() {
+  # One line per crate and version: every feature it is built with, sorted.
+  cargo tree -q --workspace "$@" --prefix none --format '{p}|{f}' | sed 's/ (\*)//; s/ (proc-macro)//; s| (/[^)]*)||' |
+    awk -F'|' '$1 != "" { print $1 "|"; n = split($2, f, ","); for (i = 1; i <= n; i++) print $1 "|" f[i] }' | LC_ALL=C sort -u |
+    awk -F'|' '$1 != c { if (NR > 1) print c "|" s; c = $1; s = "" } $2 != "" { s = s $2 " " } END { print c "|" s }'
+}
+cpu=$(features) gpu=$(features --features dqrm-trainer/gpu)
+changed=$(LC_ALL=C join -t'|' <(echo "$cpu") <(echo "$gpu") |
+  awk -F'|' '$2 != $3 && $1 !~ /^(burn|burn-[a-z]+|dqrm-trainer) / { print "  " $1 ": " $2 "-> " $3 }')
+[ -z "$changed" ] || log "the GPU build changes these crates' features, so it compiles them and all above them again (pin them in trainer/Cargo.toml):
+$changed"
 export RUSTC_WORKSPACE_WRAPPER=clippy-driver CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
-log "building the trainer with --features gpu, clippy -D warnings on the way"
-cargo test -q -p dqrm-trainer --features gpu --all-targets --no-run
-log "training and evaluating on wgpu (trainer/tests/gpu.rs)"
-cargo test -q -p dqrm-trainer --features gpu --test gpu
+log "the GPU backend: building the trainer with --features gpu (clippy -D warnings on the way), then training and evaluating on wgpu"
+# --workspace, as scripts/test.sh builds: features unify as in its build.
+cargo test -q --workspace --features dqrm-trainer/gpu --config scripts/gpu-build.toml --test gpu 2>&1 | tee target/gpu-test.log

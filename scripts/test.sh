@@ -3,10 +3,9 @@
 # Formatting, clippy with warnings as errors (native and wasm, linted as
 # they build), the web app's build, its tests in headless Chromium, and the
 # whole workspace's tests (unit, integration and end-to-end, the browser one
-# included), then a sweep through a one-node Slurm cluster started for it.
-# The GPU backend (its build, training and evaluation on wgpu) is checked by
-# scripts/check-gpu.sh: its first compile of wgpu and cubecl took about 27
-# minutes on two cores here, beyond CI's budget.
+# included), then a sweep through a one-node Slurm cluster started for it,
+# and the GPU backend: the trainer built with wgpu, trained and evaluated
+# on Mesa's software Vulkan (scripts/check-gpu.sh).
 source "$(dirname "$0")/common.sh"
 cd "$(dirname "$0")/.."
 
@@ -36,8 +35,9 @@ CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner CHROMEDRIVER
 log "cargo test --all-targets, clippy -D warnings on the way"
 cargo test --workspace --all-targets -q 2>&1 | tee target/test.log
 bash scripts/test-slurm.sh
+bash scripts/check-gpu.sh
 unset RUSTC_WORKSPACE_WRAPPER CLIPPY_ARGS
-cat target/wasm-test.log target/slurm-test.log >> target/test.log
+cat target/wasm-test.log target/slurm-test.log target/gpu-test.log >> target/test.log
 passed=$(grep -Eo '[0-9]+ passed' target/test.log | awk '{s+=$1} END {print s+0}')
 failed=$(grep -Eo '[0-9]+ failed' target/test.log | awk '{s+=$1} END {print s+0}')
 log "all checks passed in $(( $(date +%s) - t0 )) s"

@@ -2,8 +2,8 @@
 //! wgpu finds: Mesa's software Vulkan (lavapipe) on a machine without a
 //! GPU. It trains (the decoder's upsampling has a backward there since
 //! 2026-12-17), and a shipped checkpoint's greedy episodes are the same on
-//! the GPU and on the CPU. Run by `scripts/check-gpu.sh`, not by CI: the
-//! wgpu build alone takes longer than CI's budget on two cores.
+//! the GPU and on the CPU. Run by `scripts/check-gpu.sh`, a step of
+//! `scripts/test.sh` (and so of CI).
 #![cfg(feature = "gpu")]
 
 use std::path::Path;
@@ -16,18 +16,27 @@ fn trainer(args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// Three Adam steps on batches of 8: each a forward and a backward pass
+/// through both networks on the GPU, the decoder's upsampling included. A
+/// batch step on lavapipe took about 10 s here, whatever the batch size.
 #[test]
 fn a_short_run_trains_on_the_gpu() {
     let runs = std::env::temp_dir().join(format!("dqrm-gpu-train-{}", std::process::id()));
     #[rustfmt::skip]
     trainer(&[
-        "train", "--task", "stack", "--variant", "dqrm", "--device", "wgpu", "--batch-steps", "20",
-        "--eval-every", "10", "--eval-episodes", "2", "--runs-dir", runs.to_str().expect("utf-8"),
+        "train", "--task", "stack", "--variant", "dqrm", "--device", "wgpu", "--batch-steps", "3",
+        "--batch-size", "8", "--eval-every", "3", "--eval-episodes", "1",
+        "--runs-dir", runs.to_str().expect("utf-8"),
     ]);
     let run = std::fs::read_dir(&runs).expect("the runs folder").flatten().next().expect("a run folder").path();
     let result: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("result.json")).expect("result.json")).expect("JSON");
-    assert_eq!(result["batch_steps"], 20, "{result}");
+    assert_eq!(result["batch_steps"], 3, "{result}");
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics.jsonl");
+    let records = dqrm_shared::metrics::parse_complete_lines(&metrics);
+    let losses: Vec<f32> = records.iter().filter_map(|r| r.train()).map(|t| t.td_loss).collect();
+    assert_eq!(losses.len(), 3, "one train record per batch step");
+    assert!(losses.iter().all(|l| l.is_finite() && *l > 0.0), "TD losses {losses:?}");
     let _ = std::fs::remove_dir_all(&runs);
 }
 

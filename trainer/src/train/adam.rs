@@ -8,11 +8,13 @@
 
 use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
-use burn::backend::{backend_extension, Backend, Dispatch, DispatchDevice, Flex};
+use burn::backend::{backend_extension, Backend, Dispatch, Flex};
 use burn::optim::{Adam, AdamConfig, AdamState, AdaptiveMomentumState, LearningRate, ModuleOptimizer, Optimizer};
 use burn::prelude::*;
 use dqrm_kernels::adam::{Hyper, Step};
 use dqrm_kernels::burn::values;
+
+use super::run::is_flex;
 
 /// Burn's `AdamConfig` defaults, named once here.
 const BETA_1: f32 = 0.9;
@@ -42,7 +44,7 @@ impl Optimizer for FusedAdam {
         grad: Tensor<D>,
         state: Option<AdamState<D>>,
     ) -> (Tensor<D>, Option<AdamState<D>>) {
-        if !matches!(tensor.device().inner().as_dispatch(), DispatchDevice::Flex(_)) {
+        if !is_flex(&tensor.device()) {
             return self.burn.step(lr, tensor, grad, state);
         }
         // Adam's moments start at zero; burn's first step skips the zero

@@ -469,6 +469,12 @@ fn encode_batch(agent: &Agent, sample: &[&Transition], demos: usize) -> Batch {
     }
 }
 
+/// Whether `device` is the CPU backend (Flex), with or without autodiff:
+/// the one whose kernels this trainer's own CPU code runs.
+pub fn is_flex(device: &Device) -> bool {
+    matches!(device.clone().inner().as_dispatch(), burn::backend::DispatchDevice::Flex(_))
+}
+
 /// The device named on the command line.
 pub fn select_device(name: &str) -> Result<Device> {
     match name {

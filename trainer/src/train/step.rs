@@ -11,6 +11,8 @@ use dqrm_shared::net::PickPlaceNet;
 
 use dqrm_kernels::warm;
 
+use super::run::is_flex;
+
 /// A batch, already encoded: inputs are `[B, C, H, W]` row-major floats.
 pub struct Batch {
     pub states: Vec<f32>,
@@ -138,8 +140,10 @@ pub fn double_next_q(
 }
 
 /// One Adam step on `net` (on an autodiff device); returns the updated
-/// network and the loss. The pool's workers are kept awake through it
-/// ([`warm`]).
+/// network and the loss. On the CPU backend the pool's workers are kept
+/// awake through it ([`warm`]), as they run its kernels; on a GPU they
+/// would only spin, taking cores from the driver (on Mesa's software
+/// Vulkan, from the GPU itself).
 pub fn train_step(
     net: PickPlaceNet,
     target: Option<&PickPlaceNet>,
@@ -147,7 +151,11 @@ pub fn train_step(
     batch: &Batch,
     config: StepConfig,
 ) -> (PickPlaceNet, StepStats) {
-    warm(|| update(net, target, optimizer, batch, config))
+    if is_flex(&net.pick.devices()[0]) {
+        warm(|| update(net, target, optimizer, batch, config))
+    } else {
+        update(net, target, optimizer, batch, config)
+    }
 }
 
 fn update(
