@@ -151,10 +151,11 @@ pub fn train_step(
     batch: &Batch,
     config: StepConfig,
 ) -> (PickPlaceNet, StepStats) {
-    if is_flex(&net.pick.devices()[0]) {
-        warm(|| update(net, target, optimizer, batch, config))
+    let device = net.pick.devices()[0].clone();
+    if is_flex(&device) {
+        warm(|| update(net, target, optimizer, batch, config, device))
     } else {
-        update(net, target, optimizer, batch, config)
+        update(net, target, optimizer, batch, config, device)
     }
 }
 
@@ -164,8 +165,8 @@ fn update(
     optimizer: &mut ModuleOptimizer,
     batch: &Batch,
     config: StepConfig,
+    device: Device,
 ) -> (PickPlaceNet, StepStats) {
-    let device = net.pick.devices()[0].clone();
     // Targets, no gradients.
     let plain = device.clone().without_autodiff();
     let max_next = match (target, config.double_q) {
