@@ -25,6 +25,14 @@ changed=$(LC_ALL=C join -t'|' <(echo "$cpu") <(echo "$gpu") |
   awk -F'|' '$2 != $3 && $1 !~ /^(burn|burn-[a-z]+|dqrm-trainer) / { print "  " $1 ": " $2 "-> " $3 }')
 [ -z "$changed" ] || log "the GPU build changes these crates' features, so it compiles them and all above them again (pin them in trainer/Cargo.toml):
 $changed"
+# scripts/gpu-build.toml builds every crate that only the GPU build has at
+# opt-level 0, and no crate the test build shares (it would compile again).
+crates() { cut -d' ' -f1 | LC_ALL=C sort -u; }
+named=$(sed -n 's/^\([A-Za-z0-9_-]*\) = { opt-level = [0-9] }$/\1/p' scripts/gpu-build.toml | LC_ALL=C sort -u)
+missing=$(LC_ALL=C comm -13 <(echo "$cpu" | crates) <(echo "$gpu" | crates) | LC_ALL=C comm -23 - <(echo "$named"))
+shared=$(LC_ALL=C comm -12 <(echo "$cpu" | crates) <(echo "$named") | grep -Ev '^(burn|burn-[a-z]+|dqrm-[a-z]+)$' || true)
+[ -z "$missing" ] || log "only the GPU build has these crates; name them in scripts/gpu-build.toml (opt-level 0): $(echo $missing)"
+[ -z "$shared" ] || log "scripts/gpu-build.toml names crates the test build has too, so the GPU build compiles them again: $(echo $shared)"
 export RUSTC_WORKSPACE_WRAPPER=clippy-driver CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 log "the GPU backend: building the trainer with --features gpu (clippy -D warnings on the way), then training and evaluating on wgpu"
 # --workspace, as scripts/test.sh builds: features unify as in its build.
