@@ -109,11 +109,23 @@ pub struct Fit {
     pub batch_size: usize,
     pub lr: f64,
     pub seed: u64,
+    /// Calls the probe every this many updates and after the last (0: only
+    /// after the last).
+    pub probe_every: u64,
 }
 
 /// Trains a fresh classifier of `config` on `train`, batches drawn
-/// uniformly with replacement.
-pub fn fit(config: &ClassifierConfig, train: &[&Sample], fit: Fit, device: &Device) -> Result<Classifier> {
+/// uniformly with replacement. `probe` sees the network after every
+/// `fit.probe_every` updates and after the last one, with the update count
+/// and the mean training loss since its previous call; it draws nothing
+/// from the training's random numbers, so it leaves the result unchanged.
+pub fn fit(
+    config: &ClassifierConfig,
+    train: &[&Sample],
+    fit: Fit,
+    device: &Device,
+    mut probe: impl FnMut(u64, f64, &Classifier),
+) -> Result<Classifier> {
     anyhow::ensure!(!train.is_empty(), "no training images: collect more episodes");
     let device = device.clone().autodiff();
     device.seed(fit.seed);
@@ -121,14 +133,21 @@ pub fn fit(config: &ClassifierConfig, train: &[&Sample], fit: Fit, device: &Devi
     let mut optimizer = crate::train::adam::optimizer();
     let mut rng = ChaCha8Rng::seed_from_u64(fit.seed ^ 0x5eed);
     let pb = bar(fit.batch_steps, "classifier");
-    for _ in 0..fit.batch_steps {
+    let (mut loss_sum, mut losses) = (0.0, 0u64);
+    for step in 1..=fit.batch_steps {
         let batch: Vec<&Sample> = (0..fit.batch_size).map(|_| train[rng.random_range(0..train.len())]).collect();
         let (x, y) = encode(config, &batch, &device);
         let loss = bce_with_logits(net.logits(x), y);
-        pb.set_message(format!("loss {:.4}", loss.clone().into_scalar::<f32>()));
+        let value = loss.clone().into_scalar::<f32>();
+        pb.set_message(format!("loss {value:.4}"));
+        (loss_sum, losses) = (loss_sum + f64::from(value), losses + 1);
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         net = optimizer.step(fit.lr, net, grads);
         pb.inc(1);
+        if step == fit.batch_steps || (fit.probe_every > 0 && step % fit.probe_every == 0) {
+            probe(step, loss_sum / losses as f64, &net.valid());
+            (loss_sum, losses) = (0.0, 0);
+        }
     }
     pb.finish_and_clear();
     Ok(net.valid())

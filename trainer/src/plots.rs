@@ -32,7 +32,7 @@ pub fn write_plots(run: &RunDir) -> Result<()> {
 }
 
 /// One line chart as SVG text.
-fn line_svg(
+pub fn line_svg(
     title: &str,
     x_label: &str,
     y_label: &str,

@@ -109,10 +109,10 @@ fn shipped_default_checkpoints_load_and_succeed() {
 }
 
 /// `trainer classify` on a budget (a small encoder, 100 episodes, 800
-/// updates: 94% here), then DQRM with its labels (`--labels learned`): the
-/// simulator only judges success. With the classifier of 200 episodes and
-/// 1,500 updates (96.6%) the same run holds 100% from batch step 41 on
-/// (docs/RESULTS.md).
+/// updates: 94% here) with its learning curve, then DQRM with its labels
+/// (`--labels learned`): the simulator only judges success. With the
+/// classifier of 200 episodes and 1,500 updates (96.6%) the same run holds
+/// 100% from batch step 41 on (docs/RESULTS.md).
 #[test]
 fn dqrm_learns_stacking_with_a_learned_labelling_function() {
     let dir = std::env::temp_dir().join(format!("dqrm-learned-labels-{}", std::process::id()));
@@ -129,6 +129,16 @@ fn dqrm_learns_stacking_with_a_learned_labelling_function() {
     let accuracy = report["test_accuracy"].as_f64().expect("an accuracy");
     assert!(accuracy >= 0.85, "the stacking classifier got {accuracy} of its held-out images right; 0.85 expected");
     assert!(report["test_images"].as_u64().expect("a count") >= 60, "{report}");
+    // The learning curve: a point every 100 updates, the last one the
+    // network the report measures, and an SVG of it.
+    let curve = report["curve"].as_array().expect("a learning curve");
+    let steps: Vec<u64> = curve.iter().map(|p| p["batch_step"].as_u64().expect("a step")).collect();
+    assert_eq!(steps, (1..=8).map(|i| 100 * i).collect::<Vec<u64>>());
+    let at = |i: usize| curve[i]["test_accuracy"].as_f64().expect("an accuracy");
+    assert_eq!(at(7), accuracy, "the curve's last point is the saved classifier");
+    assert!(at(0) < accuracy, "after 100 updates {} already, at the end {accuracy}", at(0));
+    let svg = std::fs::read_to_string(classifier.join("accuracy.svg")).expect("accuracy.svg");
+    assert!(svg.starts_with("<svg") && svg.contains("held-out"), "{svg:.200}");
     #[rustfmt::skip]
     trainer(&[
         "train", "--task", "stack", "--variant", "dqrm", "--batch-steps", BUDGET, "--eval-every", "1000000",

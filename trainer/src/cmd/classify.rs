@@ -20,6 +20,7 @@ use serde::Serialize;
 
 use crate::classify::{collect, fit, is_test_episode, predict, Fit, Sample};
 use crate::files::write_atomic;
+use crate::plots::line_svg;
 
 #[derive(clap::Args, Serialize)]
 pub struct Args {
@@ -47,9 +48,23 @@ pub struct Args {
     base: Option<usize>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Held-out accuracy every this many updates: the learning curve in
+    /// report.json and accuracy.svg (0: at the end only).
+    #[arg(long, default_value_t = 100)]
+    probe_every: u64,
     /// Output folder (default: classifiers/<task>-<resolution>-s<seed>).
     #[arg(long)]
     out: Option<PathBuf>,
+}
+
+/// A point of the learning curve: after `batch_step` updates, the mean
+/// training loss since the previous point and the share of held-out images
+/// with every proposition right.
+#[derive(Serialize)]
+struct CurvePoint {
+    batch_step: u64,
+    train_loss: f64,
+    test_accuracy: f64,
 }
 
 /// Accuracy on the images of one true abstract state.
@@ -73,6 +88,7 @@ struct Report<'a> {
     per_proposition: BTreeMap<&'static str, f64>,
     /// Worst first.
     states: Vec<StateRow>,
+    curve: Vec<CurvePoint>,
     wall_s: f64,
 }
 
@@ -90,8 +106,18 @@ pub fn run(args: Args) -> Result<()> {
     eprintln!("{} training and {} held-out images", train.len(), test.len());
 
     let device = crate::train::run::select_device("flex")?;
-    let settings = Fit { batch_steps: args.batch_steps, batch_size: args.batch_size, lr: args.lr, seed: args.seed };
-    let net = fit(&config, &train, settings, &device)?;
+    let settings = Fit {
+        batch_steps: args.batch_steps,
+        batch_size: args.batch_size,
+        lr: args.lr,
+        seed: args.seed,
+        probe_every: args.probe_every,
+    };
+    let mut curve = vec![];
+    let net = fit(&config, &train, settings, &device, |batch_step, train_loss, net| {
+        let test_accuracy = exact_share(&test, &predict(net, &config, &test, &device));
+        curve.push(CurvePoint { batch_step, train_loss, test_accuracy });
+    })?;
     let accuracy = |set: &[&Sample]| {
         let predicted = predict(&net, &config, set, &device);
         (exact_share(set, &predicted), predicted)
@@ -108,6 +134,7 @@ pub fn run(args: Args) -> Result<()> {
         test_accuracy,
         per_proposition: per_proposition(names, &test, &predicted),
         states: per_state(names, &test, &predicted),
+        curve,
         wall_s: started.elapsed().as_secs_f64(),
     };
 
@@ -117,9 +144,18 @@ pub fn run(args: Args) -> Result<()> {
     write_atomic(&out.join(CLASSIFIER_WEIGHTS_FILE), &weights)?;
     write_atomic(&out.join(CLASSIFIER_META_FILE), meta.to_json().as_bytes())?;
     write_atomic(&out.join("report.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
+    write_atomic(&out.join("accuracy.svg"), accuracy_svg(&report)?.as_bytes())?;
     print_report(&report);
     println!("-> {}", out.display());
     Ok(())
+}
+
+/// The learning curve: held-out images right in every proposition against
+/// updates.
+fn accuracy_svg(r: &Report) -> Result<String> {
+    let points: Vec<(f64, f64)> = r.curve.iter().map(|p| (p.batch_step as f64, p.test_accuracy)).collect();
+    let title = format!("{} classifier: held-out images right in every proposition", r.args.task);
+    line_svg(&title, "updates", "share of held-out images", &points, Some((0.0, 1.0)))
 }
 
 fn exact_share(samples: &[&Sample], predicted: &[FeatureSet]) -> f64 {
