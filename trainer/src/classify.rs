@@ -127,6 +127,7 @@ pub fn fit(
     mut probe: impl FnMut(u64, f64, &Classifier),
 ) -> Result<Classifier> {
     anyhow::ensure!(!train.is_empty(), "no training images: collect more episodes");
+    anyhow::ensure!(fit.batch_steps > 0, "a classifier needs at least one update (--batch-steps)");
     let device = device.clone().autodiff();
     device.seed(fit.seed);
     let mut net = config.init(&device);

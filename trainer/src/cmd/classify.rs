@@ -113,17 +113,15 @@ pub fn run(args: Args) -> Result<()> {
         seed: args.seed,
         probe_every: args.probe_every,
     };
-    let mut curve = vec![];
+    // The probe after the last update sees the final network, so its
+    // predictions are the held-out set's.
+    let (mut curve, mut predicted) = (vec![], vec![]);
     let net = fit(&config, &train, settings, &device, |batch_step, train_loss, net| {
-        let test_accuracy = exact_share(&test, &predict(net, &config, &test, &device));
-        curve.push(CurvePoint { batch_step, train_loss, test_accuracy });
+        predicted = predict(net, &config, &test, &device);
+        curve.push(CurvePoint { batch_step, train_loss, test_accuracy: exact_share(&test, &predicted) });
     })?;
-    let accuracy = |set: &[&Sample]| {
-        let predicted = predict(&net, &config, set, &device);
-        (exact_share(set, &predicted), predicted)
-    };
-    let (train_accuracy, _) = accuracy(&train);
-    let (test_accuracy, predicted) = accuracy(&test);
+    let train_accuracy = exact_share(&train, &predict(&net, &config, &train, &device));
+    let test_accuracy = exact_share(&test, &predicted);
     let names = args.task.spec().propositions;
     let report = Report {
         format: "dqrm-classifier-report",
