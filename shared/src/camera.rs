@@ -39,6 +39,8 @@ impl Resolution {
     pub const HALF: Self = Self { width: 160, height: 80 };
     /// 64×32, for fast CPU training.
     pub const SMALL: Self = Self { width: 64, height: 32 };
+    /// What every command uses when none is given (`--resolution`).
+    pub const DEFAULT: Self = Self::SMALL;
 
     /// Checks the 2:1 aspect and a sane size.
     pub fn new(width: u32, height: u32) -> Result<Self, ResolutionError> {

@@ -10,8 +10,6 @@ use dqrm_shared::rm::{RewardScheme, PAPER_GAMMA};
 use dqrm_shared::task::{OracleOrder, TaskKind};
 use serde::{Deserialize, Serialize};
 
-use crate::train::agent::Exploration;
-
 /// Where a training run's abstract states come from ([`TrainConfig::labels`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -23,250 +21,245 @@ pub enum Labels {
     Learned,
 }
 
-/// A training run's configuration. Where the paper is silent the choice is
-/// stated on the field.
+/// The device a command computes on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum DeviceKind {
+    /// The pure-Rust CPU backend (burn's Flex) with this project's kernels.
+    #[default]
+    #[serde(alias = "cpu")]
+    #[value(alias = "cpu")]
+    Flex,
+    /// A GPU through burn's wgpu backend (a trainer built with `--features gpu`).
+    #[serde(alias = "gpu")]
+    #[value(alias = "gpu")]
+    Wgpu,
+}
+
+impl std::fmt::Display for DeviceKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Flex => "flex",
+            Self::Wgpu => "wgpu",
+        })
+    }
+}
+
+/// How ε-greedy explores ([`TrainConfig::epsilon`],
+/// [`TrainConfig::explore_occupied`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Exploration {
+    /// The probability of a random action.
+    pub epsilon: f32,
+    /// The share of random actions whose pixel is drawn among the occupied ones.
+    pub occupied: f32,
+}
+
+/// `--help` headings: the parts of a config.
+const TASK: &str = "Task and demonstrations";
+const NET: &str = "Network";
+const EXPLORE: &str = "Acting and exploration";
+const OPTIM: &str = "Optimisation";
+const LOSS: &str = "Loss and targets";
+const EVAL: &str = "Evaluation and checkpoints";
+const DEVICE: &str = "Device";
+
+/// A training run's configuration, in parts (the `--help` headings). The
+/// defaults here are the trainer's built-in ones, under every recipe: what
+/// a `config.json` that lacks a field means. A run starts from a recipe
+/// (`recipes/`), which sets most of them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
+    /// The recipe the run started from (name and version).
+    #[arg(skip)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recipe: Option<crate::recipe::RecipeId>,
+
+    // Task and demonstrations.
     /// Task: stack or kitting.
-    #[arg(long)]
+    #[arg(long, default_value = "stack", help_heading = TASK)]
     pub task: TaskKind,
     /// Agent: dqn, dqn-as, dqn-rs or dqrm (the paper's four).
-    #[arg(long, default_value = "dqrm")]
+    #[arg(long, default_value = "dqrm", help_heading = TASK)]
     pub variant: RewardScheme,
     /// Seed of everything: network init, exploration, scenes.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, help_heading = TASK)]
     pub seed: u64,
-    /// Oracle demonstrations to generate (ignored with --demos-from).
-    #[arg(long, default_value_t = 10)]
+    /// Oracle demonstrations to generate (unused with --demos-from).
+    #[arg(long, default_value_t = 10, help_heading = TASK)]
     pub demos: usize,
-    /// Demonstration files (JSON Lines) to use instead of the oracle's, or
-    /// folders of them (e.g. the lab server's demos/, read when the run
-    /// starts); they must be at the training resolution. The RM is built
-    /// from them too.
-    #[arg(long, num_args = 1..)]
+    /// Demonstration files (JSON Lines), or folders of them such as the lab
+    /// server's demos/, instead of the oracle's; the RM is built from them.
+    /// Without --resolution the run trains at their camera.
+    #[arg(long, num_args = 1.., help_heading = TASK)]
     #[serde(default)]
     pub demos_from: Vec<PathBuf>,
     /// How many of the demonstrations (the first ones) fill the
-    /// demonstration buffer (default: all). The RM is built from all of
-    /// them either way, so 0 trains without demonstrations on the RM they
-    /// make: the paper's demonstrations figure varies this (0, 10, 100).
-    #[arg(long)]
+    /// demonstration buffer (default: all); the RM is built from all of them.
+    #[arg(long, help_heading = TASK)]
     #[serde(default)]
     pub buffer_demos: Option<usize>,
-    /// Block order of the oracle's demonstrations (the paper: fixed).
-    #[arg(long, default_value = "fixed", value_parser = parse_order)]
+    /// Block order of the oracle's demonstrations: fixed or arbitrary.
+    #[arg(long, default_value = "fixed", value_parser = parse_order, help_heading = TASK)]
     pub demo_order: OracleOrder,
-    /// Network preset: cpu (base 8, 1 block, 64×32) or paper (ResNet43_8s, 320×160).
-    #[arg(long, default_value = "cpu")]
+    /// Where abstract states come from: the simulator's propositions or a
+    /// learned classifier (--classifier).
+    #[arg(long, value_enum, default_value_t = Labels::Simulator, help_heading = TASK)]
+    #[serde(default)]
+    pub labels: Labels,
+    /// The classifier folder `--labels learned` reads (made by `trainer classify`).
+    #[arg(long, help_heading = TASK)]
+    #[serde(default)]
+    pub classifier: Option<PathBuf>,
+    /// What a place's pixel puts there: `cup` (the suction cup) or `block`
+    /// (the held block's centre).
+    #[arg(long, default_value_t = PlaceAnchor::Cup, help_heading = TASK)]
+    #[serde(default)]
+    pub place: PlaceAnchor,
+    /// Episode horizon in actions.
+    #[arg(long, default_value_t = PAPER_HORIZON, help_heading = TASK)]
+    pub horizon: u32,
+
+    // Network.
+    /// Camera and network resolution: WxH (2:1) or paper (320x160), half
+    /// (160x80), small (64x32); without --recipe it picks the recipe.
+    #[arg(long, help_heading = NET)]
+    pub resolution: Option<Resolution>,
+    /// Network preset: cpu (base 8, 1 block per stage) or paper (ResNet43_8s).
+    #[arg(long, default_value = "cpu", help_heading = NET)]
     pub preset: NetPreset,
     /// Base width of the networks (default: the preset's).
-    #[arg(long)]
+    #[arg(long, help_heading = NET)]
     #[serde(default)]
     pub base: Option<usize>,
     /// Residual blocks per stage (default: the preset's).
-    #[arg(long)]
+    #[arg(long, help_heading = NET)]
     #[serde(default)]
     pub blocks: Option<usize>,
-    /// U-Net skips in the networks, true or false (default: the preset's).
-    #[arg(long)]
+    /// U-Net skips, true or false (default: the preset's).
+    #[arg(long, help_heading = NET)]
     #[serde(default)]
     pub skips: Option<bool>,
-    /// Pixels per side of one position of the networks' grid: 1, 2 or 4
-    /// (default: the preset's at the resolution; the CPU preset's is 1 at
-    /// 64×32, 2 at 160×80 and 4 at 320×160, the paper's always 1). Patches
-    /// are folded into channels and the heatmaps unfolded back, so they
-    /// keep every pixel.
-    #[arg(long)]
+    /// Pixels per side of one grid position: 1, 2 or 4 (default: the
+    /// preset's at the resolution). Patches fold into channels and the
+    /// heatmaps unfold back to every pixel.
+    #[arg(long, help_heading = NET)]
     #[serde(default)]
     pub stride: Option<usize>,
-    /// Units of the networks' first layer (default: the base width). At
-    /// stride 4 that layer embeds each 4×4 patch of every channel, the RM
-    /// one-hot included; with the CPU preset's 8, a kitting run at 320×160
-    /// had all 8 dead in two of its RM states (`trainer dormant`).
-    #[arg(long)]
+    /// Units of the first layer (default: the base width).
+    #[arg(long, help_heading = NET)]
     #[serde(default)]
     pub stem: Option<usize>,
-    /// Leaky ReLUs with this slope below zero in every network, e.g. 0.1
-    /// (default: the paper's ReLUs). A kitting network at 320×160 starts
-    /// with a quarter of its units dead in each RM state, and the dead
-    /// ones never come back (`trainer dormant`, docs/RESULTS.md).
-    #[arg(long, value_name = "SLOPE")]
+    /// Leaky ReLUs with this slope below zero, e.g. 0.1 (default: ReLUs).
+    #[arg(long, value_name = "SLOPE", help_heading = NET)]
     #[serde(default)]
     pub leaky_relu: Option<f32>,
-    /// Every stage of the networks also reads the held-block channel and
-    /// the RM one-hot, as a learned bias on its input (default: off, the
-    /// paper's network, which reads them in its first layer alone). At
-    /// 320×160 a kitting network drew the same pick map in two RM states
-    /// whose right picks differ (docs/RESULTS.md).
-    #[arg(long)]
+    /// Every stage also reads the held-block channel and the RM one-hot, as
+    /// a learned bias (default: the first layer alone reads them).
+    #[arg(long, help_heading = NET)]
     #[serde(default)]
     pub stage_context: bool,
-    /// Camera and network resolution (default: the preset's).
-    #[arg(long)]
-    pub resolution: Option<Resolution>,
-    /// What a place's pixel puts there: `cup` (the paper) or `block`, the
-    /// held block's centre (the cup comes down shifted by where on the
-    /// block it took hold). The camera never sees a held block, so with
-    /// `cup` an off-centre grasp moves every place after it by an offset
-    /// the networks cannot see (docs/RESULTS.md, "Why kitting fails at
-    /// 320×160").
-    #[arg(long, default_value_t = PlaceAnchor::Cup)]
-    #[serde(default)]
-    pub place: PlaceAnchor,
-    /// Episode horizon (the paper: 8).
-    #[arg(long, default_value_t = PAPER_HORIZON)]
-    pub horizon: u32,
-    /// ε of ε-greedy exploration (the paper: 0.3). A random action is a
-    /// uniformly drawn primitive at a uniformly drawn pixel.
-    #[arg(long, default_value_t = 0.3)]
+
+    // Acting and exploration.
+    /// ε of ε-greedy exploration: a random action is a uniformly drawn
+    /// primitive at a random pixel.
+    #[arg(long, default_value_t = 0.3, help_heading = EXPLORE)]
     pub epsilon: f32,
-    /// The share of ε's random actions whose pixel is drawn among the
-    /// pixels where the heightmap shows something above the table (the
-    /// blocks, the kitting container and its plates: what a real robot's
-    /// depth camera shows too), the rest uniformly over the image. 0
-    /// (default; the paper) draws every random pixel uniformly. A block
-    /// covers about 1.3% of the pixels, so once a greedy pick misses,
-    /// uniform exploration almost never picks one, and the exploration
-    /// buffer fills with picks of nothing (docs/RESULTS.md, "Kitting at
-    /// 160×80").
-    #[arg(long, default_value_t = 0.0)]
+    /// The share of random pixels drawn where the heightmap shows something
+    /// above the table, the rest uniformly over the image.
+    #[arg(long, default_value_t = 0.0, help_heading = EXPLORE)]
     #[serde(default)]
     pub explore_occupied: f32,
-    /// Discount γ of targets and potentials (the paper: 0.7).
-    #[arg(long, default_value_t = PAPER_GAMMA)]
-    pub gamma: f32,
-    /// Adam learning rate. The paper's 1e-5 is for ResNet43 at 320×160;
-    /// the CPU preset's default was chosen by measurement (docs/RESULTS.md,
-    /// "Learning that holds": 3e-3 until 2026-12-17, then 1e-3 with a
-    /// warm-up, which held its success on more seeds).
-    #[arg(long, default_value_t = 1e-3)]
+    /// Mask invalid primitives (pick while holding, place with nothing
+    /// held) in acting and in the targets' max, true or false.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, help_heading = EXPLORE)]
+    pub mask_invalid: bool,
+
+    // Optimisation.
+    /// Adam's learning rate.
+    #[arg(long, default_value_t = 1e-3, help_heading = OPTIM)]
     pub lr: f64,
     /// Batch updates over which the learning rate rises linearly from
-    /// `lr / warmup` to `lr`; 0 (the paper, and this trainer before
-    /// 2026-12-17) starts at `lr`. Adam's first steps move every weight by
-    /// about `lr` whatever the gradient's size.
-    #[arg(long, default_value_t = 10)]
+    /// lr / warmup to lr; 0 starts at lr.
+    #[arg(long, default_value_t = 10, help_heading = OPTIM)]
     #[serde(default)]
     pub lr_warmup: u64,
-    /// The learning rate at the last batch update: after the warm-up it
-    /// falls linearly from `lr` to this over the rest of `--batch-steps`
-    /// (CleanRL's `anneal_lr`, to a floor), e.g. 1e-4. None (default; the
-    /// paper) keeps `lr` to the end. The schedule is a function of the
-    /// batch step and the budget, so a resumed run follows it on; a resume
-    /// with a longer `--batch-steps` stretches what is left of it.
-    #[arg(long, value_name = "LR")]
+    /// The learning rate at the last batch update, falling linearly to it
+    /// after the warm-up (default: lr to the end).
+    #[arg(long, value_name = "LR", help_heading = OPTIM)]
     #[serde(default)]
     pub lr_final: Option<f64>,
-    /// Batch size (the paper: 64), half from each buffer.
-    #[arg(long, default_value_t = 64)]
+    /// Batch size, half from each buffer.
+    #[arg(long, default_value_t = 64, help_heading = OPTIM)]
     pub batch_size: usize,
-    /// One batch update every this many exploration steps (the paper: 8).
-    #[arg(long, default_value_t = 8)]
+    /// One batch update every this many exploration steps.
+    #[arg(long, default_value_t = 8, help_heading = OPTIM)]
     pub train_every: u64,
-    /// Capacity of the demonstration buffer (the paper: 1000).
-    #[arg(long, default_value_t = 1000)]
+    /// Capacity of the demonstration buffer.
+    #[arg(long, default_value_t = 1000, help_heading = OPTIM)]
     pub demo_buffer: usize,
-    /// Capacity of the exploration buffer (the paper: 1000).
-    #[arg(long, default_value_t = 1000)]
+    /// Capacity of the exploration buffer.
+    #[arg(long, default_value_t = 1000, help_heading = OPTIM)]
     pub explore_buffer: usize,
-    /// Training budget in batch updates (counted, never wall clock).
-    #[arg(long, default_value_t = 300)]
+    /// Training budget in batch updates.
+    #[arg(long, default_value_t = 300, help_heading = OPTIM)]
     pub batch_steps: u64,
-    /// Evaluate every this many episodes (and at the end).
-    #[arg(long, default_value_t = 25)]
-    pub eval_every: u64,
-    /// Greedy evaluation episodes per data point, on held-out test seeds.
-    #[arg(long, default_value_t = 20)]
-    pub eval_episodes: u64,
-    /// Save a checkpoint every this many episodes (and at the end).
-    #[arg(long, default_value_t = 50)]
-    pub checkpoint_every: u64,
-    /// Copy the online network into a target network every this many batch
-    /// updates; 0 (default; the paper is silent) computes targets with the
-    /// online network.
-    #[arg(long, default_value_t = 0)]
-    pub target_update_every: u64,
-    /// Q of every pixel in a fresh network: the output layer's bias (its
-    /// weights start at zero), which, when not 0, stays fixed there (not
-    /// trained). The paper is silent; before 2026-12-17 it was 0 and
-    /// trained. Under the shaping Q* = 0 for optimal actions, so at 0 every
-    /// untried pixel ties with the optimum and a greedy policy that had
-    /// learned drifts onto untried pixels (image edges, empty table); below
-    /// 0 only what training raised wins (docs/RESULTS.md, "Learning that
-    /// holds").
-    #[arg(long, default_value_t = -0.1, allow_negative_numbers = true)]
+
+    // Loss and targets.
+    /// Discount γ of targets and potentials.
+    #[arg(long, default_value_t = PAPER_GAMMA, help_heading = LOSS)]
+    pub gamma: f32,
+    /// δ of the Huber loss.
+    #[arg(long, default_value_t = 1.0, help_heading = LOSS)]
+    pub huber_delta: f32,
+    /// Every pixel's Q in a fresh network: the output bias, held fixed when
+    /// not 0 (its weights start at zero).
+    #[arg(long, default_value_t = -0.1, allow_negative_numbers = true, help_heading = LOSS)]
     #[serde(default)]
     pub initial_q: f32,
-    /// δ of the Huber loss.
-    #[arg(long, default_value_t = 1.0)]
-    pub huber_delta: f32,
-    /// Large-margin loss on demonstrations (DQfD, Hester et al. 2018): for
-    /// each demonstration in a batch, `max over the pixels of its
-    /// primitive's heatmap of (Q + margin, 0 at the demonstrated pixel) −
-    /// Q(demonstrated pixel)` is added to the loss, so the demonstrated
-    /// pixel must beat every other one by `margin`. 0 (default; the paper)
-    /// adds nothing. Kitting's failures come from picks a few pixels off the
-    /// block's centre (docs/RESULTS.md).
-    #[arg(long, default_value_t = 0.0)]
-    #[serde(default)]
-    pub demo_margin: f32,
-    /// With `--demo-margin`: pixels within this distance (metres on the
-    /// table, between pixel centres) of the demonstrated one are exempt
-    /// from the margin, as the same pick or place. 0 (default) exempts the
-    /// demonstrated pixel alone: DQfD's loss. Below one pixel (7.8 mm at
-    /// 64×32) it changes nothing. At 320×160 a pixel is 1.6 mm, and no
-    /// smooth heatmap puts its neighbour `margin` below it: the kitting
-    /// runs' loss stayed at the margin for 1,000 batch steps while the
-    /// 64×32 runs' fell 50-fold (docs/RESULTS.md).
-    #[arg(long, default_value_t = 0.0)]
-    #[serde(default)]
-    pub demo_margin_radius: f32,
-    /// Weight averaging of the policy (Nikishin et al. 2018): the policy
-    /// that is evaluated and saved in checkpoints is an exponential moving
-    /// average of the online network's weights, `average ← decay·average +
-    /// (1 − decay)·online` after every batch update, while exploration and
-    /// the TD targets use the online network. 0 (default; the paper)
-    /// evaluates and saves the online network itself. The online network is
-    /// saved beside it (`online.bpk`) for resumes.
-    #[arg(long, default_value_t = 0.0)]
-    #[serde(default)]
-    pub policy_average: f32,
-    /// Double DQN (van Hasselt et al. 2016): the TD target's next pixel is
-    /// the online network's argmax, valued by the target network, instead
-    /// of the target network's own max over some 20,000 pixels, which its
-    /// noise biases upwards. Needs a target network
-    /// (`--target-update-every`). Off by default (the paper).
-    #[arg(long, default_value_t = false)]
+    /// Copy the online network into a target network every this many batch
+    /// updates; 0 computes targets with the online network.
+    #[arg(long, default_value_t = 0, help_heading = LOSS)]
+    pub target_update_every: u64,
+    /// Double DQN: the target's next pixel is the online network's argmax,
+    /// valued by the target network (needs --target-update-every).
+    #[arg(long, default_value_t = false, help_heading = LOSS)]
     #[serde(default)]
     pub double_q: bool,
-    /// Counterfactual experience: store each transition for every RM state
-    /// (QRM/CRM); off by default, an ablation.
-    #[arg(long, default_value_t = false)]
+    /// Large-margin loss on demonstrations (DQfD): the demonstrated pixel
+    /// must beat every other pixel of its heatmap by this; 0 adds nothing.
+    #[arg(long, default_value_t = 0.0, help_heading = LOSS)]
+    #[serde(default)]
+    pub demo_margin: f32,
+    /// Pixels within this distance (metres on the table) of a demonstrated
+    /// one are exempt from the margin; 0 exempts that pixel alone.
+    #[arg(long, default_value_t = 0.0, help_heading = LOSS)]
+    #[serde(default)]
+    pub demo_margin_radius: f32,
+    /// The policy evaluated and saved is an exponential moving average of
+    /// the online network's weights with this decay; 0 is the online network.
+    #[arg(long, default_value_t = 0.0, help_heading = LOSS)]
+    #[serde(default)]
+    pub policy_average: f32,
+    /// Counterfactual experience: store each transition for every RM state (CRM).
+    #[arg(long, default_value_t = false, help_heading = LOSS)]
     pub counterfactual: bool,
-    /// Mask invalid primitives (pick while holding, place with nothing held)
-    /// in greedy and random actions and in the TD targets' max, true or
-    /// false. The paper does not (false); a suction gripper knows whether it
-    /// holds something, and unmasked policies that had learned fell into
-    /// loops of invalid primitives (docs/RESULTS.md, "Learning that holds").
-    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
-    pub mask_invalid: bool,
-    /// Where the agent's abstract states (its RM state and the rewards of
-    /// the shaping) come from: `simulator` (the paper: the simulator's
-    /// propositions) or `learned` (a classifier of the camera image and the
-    /// held-block sensor, `--classifier`, made by `trainer classify`). The
-    /// RM is built from the demonstrations' recorded labels, and success
-    /// and episode ends are the simulator's, either way.
-    #[arg(long, value_enum, default_value_t = Labels::Simulator)]
+
+    // Evaluation and checkpoints.
+    /// Evaluate every this many episodes (and at the end).
+    #[arg(long, default_value_t = 25, help_heading = EVAL)]
+    pub eval_every: u64,
+    /// Greedy evaluation episodes per data point, on held-out test seeds.
+    #[arg(long, default_value_t = 20, help_heading = EVAL)]
+    pub eval_episodes: u64,
+    /// Save a checkpoint every this many episodes (and at the end).
+    #[arg(long, default_value_t = 50, help_heading = EVAL)]
+    pub checkpoint_every: u64,
+    /// Device: flex (CPU) or wgpu (GPU, a trainer built with --features gpu).
+    #[arg(long, value_enum, default_value_t = DeviceKind::Flex, help_heading = DEVICE)]
     #[serde(default)]
-    pub labels: Labels,
-    /// The classifier folder `--labels learned` reads.
-    #[arg(long)]
-    #[serde(default)]
-    pub classifier: Option<PathBuf>,
-    /// Device: flex (pure-Rust CPU) or wgpu (GPU, needs `--features gpu`).
-    #[arg(long, default_value = "flex")]
-    pub device: String,
+    pub device: DeviceKind,
 }
 
 impl TrainConfig {

@@ -5,17 +5,19 @@ mod classify;
 mod cmd;
 mod config;
 mod demos;
+mod device;
 mod files;
 mod image;
 mod plots;
 mod progress;
+mod recipe;
 mod rundir;
 mod serve;
 mod summary;
 mod sweep;
 mod train;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 /// DQRM Lab: reward machines for vision-based pick-and-place (Camacho et al.).
 #[derive(Parser)]
@@ -33,8 +35,10 @@ enum Command {
     Render(cmd::render::Args),
     /// Replay an episode file and check it reproduces every step exactly.
     Replay(cmd::replay::Args),
-    /// Train a DQN / DQN(AS) / DQN(RS) / DQRM agent headless.
+    /// Train a DQN / DQN(AS) / DQN(RS) / DQRM agent headless, from a recipe.
     Train(Box<cmd::train::Args>),
+    /// The recipes: named training settings and the results behind them.
+    Recipes(cmd::recipes::Args),
     /// Evaluate a checkpoint greedily on held-out test seeds.
     Eval(cmd::train::EvalArgs),
     /// Compare runs: success against batch steps per variant (SVG) and a table.
@@ -69,20 +73,39 @@ enum Command {
     Index(cmd::index::Args),
 }
 
+/// The command line, `train`'s settings shown without clap's defaults
+/// (a run takes them from its recipe).
+fn cli() -> clap::Command {
+    let fields = recipe::defaults_json(dqrm_shared::task::TaskKind::Stack);
+    Cli::command().mut_subcommand("train", |mut train| {
+        // In their declared order, which `mut_arg` keeps only that way.
+        let ids: Vec<clap::Id> =
+            train.get_arguments().map(|a| a.get_id().clone()).filter(|id| fields.contains_key(id.as_str())).collect();
+        for id in ids {
+            train = train.mut_arg(id, |a| a.hide_default_value(true));
+        }
+        train
+    })
+}
+
 fn main() -> anyhow::Result<()> {
-    let command = Cli::parse().command;
+    let matches = cli().get_matches();
+    let command = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit()).command;
     // Run the command on a rayon worker thread: the network's parallel
     // kernels then share out each layer by work stealing, instead of waking
     // the pool from outside (and parking this thread) at every layer.
-    rayon::ThreadPoolBuilder::new().build()?.install(|| run(command))
+    rayon::ThreadPoolBuilder::new().build()?.install(|| run(command, &matches))
 }
 
-fn run(command: Command) -> anyhow::Result<()> {
+fn run(command: Command, matches: &clap::ArgMatches) -> anyhow::Result<()> {
     match command {
         Command::Demos(args) => cmd::demos::run(args),
         Command::Render(args) => cmd::render::run(args),
         Command::Replay(args) => cmd::replay::run(args),
-        Command::Train(args) => cmd::train::run(*args),
+        Command::Train(args) => {
+            cmd::train::run(*args, matches.subcommand_matches("train").expect("the train subcommand"))
+        }
+        Command::Recipes(args) => cmd::recipes::run(args),
         Command::Eval(args) => cmd::train::eval(args),
         Command::Compare(args) => cmd::compare::run(args),
         Command::Reeval(args) => cmd::reeval::run(args),

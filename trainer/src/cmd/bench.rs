@@ -29,8 +29,8 @@ pub struct Args {
     #[arg(long, default_value = "cpu")]
     preset: dqrm_shared::net::NetPreset,
     /// Resolution of the network input (net suite; default: the preset's).
-    #[arg(long)]
-    res: Option<Resolution>,
+    #[arg(long, alias = "res")]
+    resolution: Option<Resolution>,
     /// Input channels (net suite): 3 RGB + 3 RM states is stacking's DQRM.
     #[arg(long, default_value_t = 6)]
     in_ch: usize,
@@ -66,7 +66,7 @@ pub fn run(args: Args) -> Result<()> {
     match args.suite {
         Suite::World => world(&args),
         Suite::Net => {
-            let res = args.res.unwrap_or(args.preset.resolution());
+            let res = args.resolution.unwrap_or(args.preset.resolution());
             let config = args.preset.fcn(args.in_ch, res).overridden(args.base, args.blocks, args.skips, args.stride);
             config.check_input(res.width, res.height).map_err(anyhow::Error::msg)?;
             super::bench_net::run(&config, res, args.batch, args.reps, &burn::prelude::Device::flex())

@@ -26,9 +26,9 @@ use crate::plots::line_svg;
 pub struct Args {
     #[arg(long)]
     task: TaskKind,
-    /// Camera resolution (default: the CPU preset's 64x32).
-    #[arg(long)]
-    resolution: Option<Resolution>,
+    /// Camera resolution: WxH (2:1) or paper (320x160), half (160x80), small (64x32).
+    #[arg(long, alias = "res", default_value_t = Resolution::DEFAULT)]
+    resolution: Resolution,
     /// Episodes to collect images from; every fifth is held out.
     #[arg(long, default_value_t = 200)]
     episodes: u64,
@@ -96,7 +96,7 @@ pub fn run(args: Args) -> Result<()> {
     let started = Instant::now();
     eprintln!("{}", serde_json::to_string_pretty(&args)?);
     let preset = NetPreset::Cpu;
-    let res = args.resolution.unwrap_or(preset.resolution());
+    let res = args.resolution;
     let base = args.base.unwrap_or(preset.fcn(0, res).base);
     let config = ClassifierConfig::new(args.task, res, base);
     config.check().map_err(anyhow::Error::msg)?;
@@ -105,7 +105,7 @@ pub fn run(args: Args) -> Result<()> {
     let (test, train): (Vec<&Sample>, Vec<&Sample>) = samples.iter().partition(|s| is_test_episode(s.episode));
     eprintln!("{} training and {} held-out images", train.len(), test.len());
 
-    let device = crate::train::run::select_device("flex")?;
+    let device = crate::device::select(crate::config::DeviceKind::Flex)?;
     let settings = Fit {
         batch_steps: args.batch_steps,
         batch_size: args.batch_size,

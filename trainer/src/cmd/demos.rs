@@ -25,8 +25,8 @@ pub struct Args {
     #[arg(long)]
     out: PathBuf,
     /// Camera resolution: WxH (2:1) or paper (320x160), half (160x80), small (64x32).
-    #[arg(long, default_value = "paper")]
-    res: Resolution,
+    #[arg(long, alias = "res", default_value_t = Resolution::DEFAULT)]
+    resolution: Resolution,
     /// Episode horizon.
     #[arg(long, default_value_t = PAPER_HORIZON)]
     horizon: u32,
@@ -42,14 +42,14 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let config = EnvConfig {
         horizon: args.horizon,
-        ..EnvConfig::paper(args.task).with_resolution(args.res).with_place(args.place)
+        ..EnvConfig::paper(args.task).with_resolution(args.resolution).with_place(args.place)
     };
     eprintln!(
         "demos: task={} n={} order={:?} res={} horizon={} place={} seeds from {} -> {}",
         args.task,
         args.n,
         args.order,
-        args.res,
+        args.resolution,
         args.horizon,
         args.place,
         args.seed_start,

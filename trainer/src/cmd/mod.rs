@@ -10,6 +10,7 @@ pub mod figure;
 pub mod grasps;
 pub mod heatmap;
 pub mod index;
+pub mod recipes;
 pub mod reeval;
 pub mod render;
 pub mod replay;

@@ -22,7 +22,7 @@ use crate::rundir::{self, RunDir};
 use crate::summary::lowest_after;
 use crate::train::agent::{Agent, LearnedLabels};
 use crate::train::eval::evaluate;
-use crate::train::run::{load_labels, select_device};
+use crate::train::labels::load_labels;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -34,13 +34,13 @@ pub struct Args {
     #[arg(long, default_value = "1000-1199")]
     test_seeds: TestSeeds,
     /// Device: flex or wgpu.
-    #[arg(long, default_value = "flex")]
-    device: String,
+    #[arg(long, value_enum, default_value_t)]
+    device: crate::config::DeviceKind,
 }
 
 pub fn run(args: Args) -> Result<()> {
     let runs = rundir::runs_in(&args.runs)?;
-    let device = select_device(&args.device)?;
+    let device = crate::device::select(args.device)?;
     let seeds = args.test_seeds;
     let mut todo = vec![];
     for run in &runs {

@@ -21,13 +21,13 @@ pub struct Args {
     /// Output PNG of the RGB view; the depth view goes beside it as `<name>-depth.png`.
     #[arg(long)]
     out: PathBuf,
-    /// Camera resolution: WxH (2:1) or paper, half, small.
-    #[arg(long, default_value = "paper")]
-    res: Resolution,
+    /// Camera resolution: WxH (2:1) or paper (320x160), half (160x80), small (64x32).
+    #[arg(long, alias = "res", default_value_t = Resolution::DEFAULT)]
+    resolution: Resolution,
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let env = Env::new(EnvConfig::paper(args.task).with_resolution(args.res), args.seed);
+    let env = Env::new(EnvConfig::paper(args.task).with_resolution(args.resolution), args.seed);
     let depth_path = depth_path(&args.out);
     save_rgb(env.frame(), &args.out)?;
     // Grey scale up to two stacked blocks.

@@ -1,5 +1,6 @@
 //! `trainer train` and `trainer eval`.
 
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
@@ -9,14 +10,29 @@ use crate::rundir::{CheckpointDir, RunDir};
 use crate::serve::Server;
 use crate::train::agent::Agent;
 use crate::train::eval::evaluate;
-use crate::train::run::{select_device, train};
+use crate::train::run::train;
 
 #[derive(clap::Args)]
+#[command(after_help = "Every setting starts at the recipe's: with --recipe that one, else the recipe that holds for \
+--task at --resolution (or at the camera of --demos-from). A flag overrides one setting of it, --set KEY=VALUE any. \
+`trainer recipes` lists the recipes and the results behind them.")]
 pub struct Args {
     /// Continue the run in this folder from its latest checkpoint (its
     /// config.json gives every setting, so no training option comes with it).
-    #[arg(long, conflicts_with_all = ["TrainConfig", "runs_dir"])]
+    #[arg(long, conflicts_with_all = ["TrainConfig", "runs_dir", "recipe", "set"])]
     resume: Option<PathBuf>,
+    /// The recipe to start from: a name (`trainer recipes`) or a recipe
+    /// file (default: the one that holds for the task and resolution).
+    #[arg(long, value_name = "NAME|FILE")]
+    recipe: Option<String>,
+    /// Override any setting of the recipe by its field name, e.g.
+    /// `--set lr=5e-4` (repeatable).
+    #[arg(long, value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Print the resolved config (and what differs from the recipe) and
+    /// exit without training.
+    #[arg(long, conflicts_with = "resume")]
+    dry_run: bool,
     /// Folder under which new runs are created.
     #[arg(long, default_value = "runs")]
     runs_dir: PathBuf,
@@ -27,25 +43,35 @@ pub struct Args {
     #[command(flatten)]
     server: crate::serve::Options,
     #[command(flatten)]
-    config: Option<TrainConfig>,
+    config: TrainConfig,
 }
 
-pub fn run(args: Args) -> Result<()> {
-    let (config, run_dir, resume) = match (&args.resume, args.config) {
-        (Some(path), _) => {
+/// The training settings given on the command line (not at clap's default).
+pub fn given_settings(matches: &clap::ArgMatches) -> BTreeSet<String> {
+    let fields = crate::recipe::defaults_json(dqrm_shared::task::TaskKind::Stack);
+    let explicit = |id: &&String| {
+        matches.try_contains_id(id).unwrap_or(false)
+            && matches.value_source(id) == Some(clap::parser::ValueSource::CommandLine)
+    };
+    fields.keys().filter(explicit).cloned().collect()
+}
+
+pub fn run(args: Args, matches: &clap::ArgMatches) -> Result<()> {
+    let given = given_settings(matches);
+    let (config, run_dir, resume) = match &args.resume {
+        Some(path) => {
             let run = RunDir::open(path)?;
             (run.read_config()?, run, true)
         }
-        (None, Some(mut config)) => {
-            // Folders become their files, so the run's config names exactly
-            // the demonstrations it was trained on.
-            config.demos_from = crate::files::episode_files(&config.demos_from)?;
-            // Refused settings leave no run folder behind.
-            config.validate().map_err(anyhow::Error::msg)?;
+        None => {
+            let config = new_config(&args, &given)?;
+            if args.dry_run {
+                println!("{}", crate::rundir::config_file::to_json(&config));
+                return Ok(());
+            }
             let run = RunDir::create(&args.runs_dir, &config)?;
             (config, run, false)
         }
-        (None, None) => bail!("give --task (and other options) for a new run, or --resume RUN"),
     };
     eprintln!("run: {}", run_dir.root.display());
     eprintln!("config: {}", serde_json::to_string_pretty(&config)?);
@@ -113,8 +139,8 @@ pub struct EvalArgs {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Device: flex or wgpu.
-    #[arg(long, default_value = "flex")]
-    device: String,
+    #[arg(long, value_enum, default_value_t)]
+    device: crate::config::DeviceKind,
 }
 
 pub fn eval(args: EvalArgs) -> Result<()> {
@@ -125,7 +151,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         true => RunDir::open(&args.checkpoint)?.best_checkpoint()?,
         false => CheckpointDir::resolve(&args.checkpoint)?,
     };
-    let agent = Agent::load(&checkpoint, select_device(&args.device)?)?;
+    let agent = Agent::load(&checkpoint, crate::device::select(args.device)?)?;
     let env_config = agent.spec.env_config();
     let seeds = args.first_seed..args.first_seed + args.episodes;
     let (result, episodes) = evaluate(&agent, env_config, seeds, &checkpoint.name());
@@ -137,4 +163,36 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     json["first_seed"] = args.first_seed.into();
     println!("{json}");
     Ok(())
+}
+
+/// A new run's config: its recipe, then the flags and `--set`s given,
+/// printed with what differs from the recipe.
+fn new_config(args: &Args, given: &BTreeSet<String>) -> Result<TrainConfig> {
+    // Folders become their files, so the run's config names exactly the
+    // demonstrations it was trained on.
+    let demos_from = crate::files::episode_files(&args.config.demos_from)?;
+    let demos_resolution = match demos_from.first() {
+        Some(path) => crate::files::read_episodes(path)?.first().map(|e| e.resolution),
+        None => None,
+    };
+    let overrides = crate::recipe::Overrides {
+        parsed: &args.config,
+        given,
+        recipe: args.recipe.as_deref(),
+        sets: &args.set,
+        demos_resolution,
+    };
+    let resolved = crate::recipe::resolve_train(&overrides)?;
+    let mut config = resolved.config;
+    config.demos_from = demos_from;
+    // Refused settings leave no run folder behind.
+    config.validate().map_err(anyhow::Error::msg)?;
+    eprintln!("recipe: {} ({})", resolved.recipe.id(), resolved.recipe.about);
+    for note in &resolved.notes {
+        eprintln!("note: {note}");
+    }
+    for (field, recipe, run) in resolved.changed.iter().filter(|c| c.0 != "demos_from") {
+        eprintln!("  {field} = {run} (the recipe's: {recipe})");
+    }
+    Ok(config)
 }

@@ -27,8 +27,9 @@ pub const CONFIG_FORMAT: &str = "dqrm-run-config";
 /// same) and `stem` (none: the base width, the same); version 9
 /// `leaky_relu` (none: ReLUs, the same); version 10 `place` (the cup,
 /// the same); version 11 `stage_context` (off: the first layer alone, the
-/// same); version 12 `lr_final` (none: `lr` to the end, the same).
-pub const CONFIG_VERSION: u32 = 12;
+/// same); version 12 `lr_final` (none: `lr` to the end, the same);
+/// version 13 `recipe`, the recipe the run started from (none before).
+pub const CONFIG_VERSION: u32 = 13;
 
 /// Fields whose command-line default is not what a trainer of an earlier
 /// version did when a file lacks them: (field, the version whose default
@@ -115,7 +116,7 @@ mod tests {
         config.seed = 7;
         config.skips = Some(false);
         let text = to_json(&config);
-        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 12"));
+        assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 13"));
         assert_eq!(from_json(&text).expect("today's file"), config);
         // Version 1, before `skips` existed.
         let v1 = r#"{"task": "stack", "variant": "dqn_rs", "seed": 3, "lr": 0.001}"#;
@@ -173,7 +174,7 @@ mod tests {
     fn foreign_newer_or_unknown_configs_are_clear_errors() {
         let err = |text: &str| format!("{:#}", from_json(text).expect_err("refused"));
         assert!(err(r#"{"format":"other","task":"stack"}"#).contains("is not \"dqrm-run-config\""));
-        assert!(err(r#"{"version":13,"task":"stack"}"#).contains("newer than this trainer"));
+        assert!(err(r#"{"version":14,"task":"stack"}"#).contains("newer than this trainer"));
         assert!(err(r#"{"task":"stack","warp_drive":true}"#).contains("warp_drive"));
         assert!(err(r#"{"seed":1}"#).contains("no task"));
     }

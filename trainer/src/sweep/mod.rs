@@ -12,6 +12,9 @@ pub mod slurm;
 pub mod spec;
 pub mod status;
 
+#[cfg(test)]
+mod migrated_tests;
+
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};

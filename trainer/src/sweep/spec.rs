@@ -1,11 +1,13 @@
-//! A sweep's spec (TOML or JSON): the fixed settings and the axes, each a
-//! `TrainConfig` field with a list of values. The cells are the axes'
-//! product in the order the spec lists them, the last axis varying
-//! fastest; the same spec always gives the same cells and names.
+//! A sweep's spec (TOML or JSON): the recipe its cells start from, the
+//! fixed settings that differ from it, and the axes, each a `TrainConfig`
+//! field with a list of values. The cells are the axes' product in the
+//! order the spec lists them, the last axis varying fastest; the same spec
+//! always gives the same cells and names.
 //!
 //! ```toml
+//! recipe = "stack-64"
+//!
 //! [fixed]
-//! task = "stack"
 //! batch_steps = 150
 //!
 //! [axes]
@@ -29,8 +31,12 @@ use crate::config::TrainConfig;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Spec {
-    /// `TrainConfig` fields every cell shares (`task` is required, here
-    /// or as an axis).
+    /// The recipe every cell starts from (`trainer recipes`); without one,
+    /// the trainer's built-in defaults.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recipe: Option<String>,
+    /// `TrainConfig` fields every cell shares (`task` is required, here,
+    /// as an axis or from the recipe).
     #[serde(default)]
     pub fixed: Map<String, Value>,
     /// `TrainConfig` fields to vary, in order.
@@ -131,13 +137,21 @@ impl Spec {
                 bail!("axis {name:?} is listed twice");
             }
         }
+        let recipe = self.recipe.as_deref().map(crate::recipe::load).transpose()?;
+        let recipe_task = recipe.as_ref().map(|r| r.resolved_task()).transpose()?.flatten();
         let mut cells = vec![];
         for (index, point) in product(&self.axes.0).into_iter().enumerate() {
             let mut fields = self.fixed.clone();
             fields.extend(point.iter().cloned());
-            let task = fields.get("task").cloned().context("no task: set it in [fixed] or as an axis")?;
-            let task: TaskKind = serde_json::from_value(task).context("unknown task")?;
-            let Value::Object(mut config) = serde_json::to_value(TrainConfig::defaults(task))? else {
+            let task = match fields.get("task") {
+                Some(task) => serde_json::from_value(task.clone()).context("unknown task")?,
+                None => recipe_task.context("no task: set it in [fixed], as an axis, or by a recipe of one task")?,
+            };
+            let start = match &recipe {
+                Some(r) => r.config(Some(task))?,
+                None => TrainConfig::defaults(task),
+            };
+            let Value::Object(mut config) = serde_json::to_value(start)? else {
                 unreachable!("a config serialises to an object")
             };
             config.extend(fields);

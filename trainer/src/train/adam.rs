@@ -14,7 +14,7 @@ use burn::prelude::*;
 use dqrm_kernels::adam::{Hyper, Step};
 use dqrm_kernels::burn::values;
 
-use super::run::is_flex;
+use crate::device::is_flex;
 
 /// Burn's `AdamConfig` defaults, named once here.
 const BETA_1: f32 = 0.9;

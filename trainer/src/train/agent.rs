@@ -18,6 +18,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::buffer::Transition;
+pub use crate::config::Exploration;
 use crate::rundir::CheckpointDir;
 
 /// A greedy agent over a (non-autodiff) network.
@@ -109,20 +110,6 @@ impl Agent {
             (a, Some(q))
         }
     }
-}
-
-/// How ε-greedy explores ([`TrainConfig::epsilon`] and
-/// [`TrainConfig::explore_occupied`]).
-///
-/// [`TrainConfig::epsilon`]: crate::config::TrainConfig::epsilon
-/// [`TrainConfig::explore_occupied`]: crate::config::TrainConfig::explore_occupied
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Exploration {
-    /// The probability of a random action.
-    pub epsilon: f32,
-    /// The share of random actions whose pixel is drawn among the occupied
-    /// ones ([`occupied_pixel`]).
-    pub occupied: f32,
 }
 
 /// A pixel is occupied where the heightmap is above this, metres: the

@@ -7,6 +7,7 @@ pub mod agent;
 pub mod average;
 pub mod buffer;
 pub mod eval;
+pub mod labels;
 pub mod resume;
 pub mod run;
 pub mod step;

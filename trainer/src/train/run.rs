@@ -1,6 +1,5 @@
 //! The training loop of the paper, top to bottom in [`train`].
 
-use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -16,13 +15,14 @@ use dqrm_shared::seeds::explore_seed;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::agent::{Agent, LearnedLabels};
+use super::agent::Agent;
 use super::average::blend;
 use super::buffer::{demo_share, sample_even, ReplayBuffer, Transition};
 use super::eval::{evaluate, EvalResult};
+use super::labels::load_labels;
 use super::resume::{explore_transitions, ExploreLog, LoggedEpisode, LoopState};
 use super::step::{train_step, Batch, StepConfig};
-use crate::config::{Labels, TrainConfig};
+use crate::config::TrainConfig;
 use crate::progress::bar;
 use crate::rundir::{checkpoint_name, CheckpointFiles, RunDir, RunResult};
 
@@ -77,7 +77,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
     eprintln!("reward machine: {} states, {} edges, makespan {:?}", rm.len(), rm.graph.edges.len(), rm.makespan());
 
     // The networks, the optimizer, and where the run stands.
-    let device = select_device(&config.device)?;
+    let device = crate::device::select(config.device)?;
     let train_device = device.clone().autodiff();
     train_device.seed(config.seed);
     let input = InputSpec {
@@ -361,34 +361,6 @@ fn load_latest(
     Ok(Resumed { net, optimizer: optimizer.load_record(record), progress, target, average, loop_state })
 }
 
-/// The labelling function of `--labels learned`: the classifier folder's,
-/// checked to be for the run's task and camera.
-pub(crate) fn load_labels(config: &TrainConfig, device: &Device) -> Result<Option<Arc<LearnedLabels>>> {
-    use dqrm_shared::net::classifier::{ClassifierMeta, CLASSIFIER_META_FILE, CLASSIFIER_WEIGHTS_FILE};
-    let Some(dir) = config.classifier.as_ref().filter(|_| config.labels == Labels::Learned) else { return Ok(None) };
-    let read =
-        |name: &str| std::fs::read(dir.join(name)).with_context(|| format!("reading {}", dir.join(name).display()));
-    let text = String::from_utf8(read(CLASSIFIER_META_FILE)?).context("the classifier's description is not UTF-8")?;
-    let meta = ClassifierMeta::from_json(&text).with_context(|| format!("{}", dir.display()))?;
-    let (task, res) = (meta.config.task, meta.config.resolution);
-    if task != config.task || res != config.resolution() {
-        bail!(
-            "{} classifies {task} at {res}; this run trains {} at {}",
-            dir.display(),
-            config.task,
-            config.resolution()
-        );
-    }
-    let net =
-        meta.load(&read(CLASSIFIER_WEIGHTS_FILE)?, device).with_context(|| format!("loading {}", dir.display()))?;
-    eprintln!(
-        "labels: the classifier in {} ({:.1}% on its held-out images)",
-        dir.display(),
-        100.0 * meta.test_accuracy
-    );
-    Ok(Some(Arc::new(LearnedLabels { config: meta.config, net })))
-}
-
 /// The demonstrations: from files (checked to be at the training
 /// resolution and task) or from the oracle.
 fn load_demos(config: &TrainConfig, env_config: EnvConfig) -> Result<Vec<Episode>> {
@@ -403,7 +375,7 @@ fn load_demos(config: &TrainConfig, env_config: EnvConfig) -> Result<Vec<Episode
             }
             if e.resolution != env_config.resolution {
                 bail!(
-                    "{} was recorded at {}, the run trains at {}: regenerate it with --res {} or train with --resolution {}",
+                    "{} was recorded at {}, the run trains at {}: regenerate it with --resolution {} or train with --resolution {}",
                     path.display(), e.resolution, env_config.resolution, env_config.resolution, e.resolution
                 );
             }
@@ -466,23 +438,5 @@ fn encode_batch(agent: &Agent, sample: &[&Transition], demos: usize) -> Batch {
         next_holding: sample.iter().map(|t| t.next_held.is_some()).collect(),
         demos,
         shape: [input.channels(), res.height as usize, res.width as usize],
-    }
-}
-
-/// Whether `device` is the CPU backend (Flex), with or without autodiff:
-/// the one whose kernels this trainer's own CPU code runs.
-pub fn is_flex(device: &Device) -> bool {
-    matches!(device.clone().inner().as_dispatch(), burn::backend::DispatchDevice::Flex(_))
-}
-
-/// The device named on the command line.
-pub fn select_device(name: &str) -> Result<Device> {
-    match name {
-        "flex" | "cpu" => Ok(Device::flex()),
-        #[cfg(feature = "gpu")]
-        "wgpu" | "gpu" => Ok(Device::wgpu(Default::default())),
-        #[cfg(not(feature = "gpu"))]
-        "wgpu" | "gpu" => bail!("this trainer was built without GPU support; rebuild with `cargo build --release -p dqrm-trainer --features gpu`"),
-        other => bail!("unknown device {other:?}; use flex or wgpu"),
     }
 }

@@ -11,7 +11,7 @@ use dqrm_shared::net::PickPlaceNet;
 
 use dqrm_kernels::warm;
 
-use super::run::is_flex;
+use crate::device::is_flex;
 
 /// A batch, already encoded: inputs are `[B, C, H, W]` row-major floats.
 pub struct Batch {
