@@ -245,7 +245,7 @@ fn live_training(lab: &Lab) {
     let dir = lab_dir("dqrm-browser-live");
     #[rustfmt::skip]
     let args = [
-        "train", "--serve", "--bind", "0.0.0.0:0", "--token", TOKEN, "--task", "stack", "--variant", "dqrm",
+        "train", "--recipe", "cpu-base", "--serve", "--bind", "0.0.0.0:0", "--token", TOKEN, "--task", "stack", "--variant", "dqrm",
         "--base", "4", "--batch-size", "8", "--batch-steps", "2000", "--eval-every", "5", "--eval-episodes", "2",
     ];
     let training = Served::run(&dir, &web_dist(), &args);

@@ -83,26 +83,39 @@ fn bad_arguments_are_rejected_with_a_reason() {
     let out = trainer(&["render", "--task", "stack", "--res", "100x80", "--out", "x.png"]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("not 2:1"), "{}", stderr(&out));
-    let out = trainer(&["train", "--task", "stack", "--double-q", "--runs-dir", runs]);
+    let out = trainer(&["train", "--recipe", "cpu-base", "--task", "stack", "--double-q", "--runs-dir", runs]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("add --target-update-every"), "{}", stderr(&out));
-    let out = trainer(&["train", "--task", "kitting", "--explore-occupied", "1.5", "--runs-dir", runs]);
+    let out = trainer(&[
+        "train",
+        "--recipe",
+        "cpu-base",
+        "--task",
+        "kitting",
+        "--explore-occupied",
+        "1.5",
+        "--runs-dir",
+        runs,
+    ]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("--explore-occupied must be in [0, 1]"), "{}", stderr(&out));
-    let out = trainer(&["train", "--task", "kitting", "--demo-margin-radius=-1", "--runs-dir", runs]);
+    let out =
+        trainer(&["train", "--recipe", "cpu-base", "--task", "kitting", "--demo-margin-radius=-1", "--runs-dir", runs]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("--demo-margin-radius must be 0 or more"), "{}", stderr(&out));
-    let out = trainer(&["train", "--task", "kitting", "--stem", "0", "--runs-dir", runs]);
+    let out = trainer(&["train", "--recipe", "cpu-base", "--task", "kitting", "--stem", "0", "--runs-dir", runs]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("--stem must be at least 1"), "{}", stderr(&out));
-    let out = trainer(&["train", "--task", "kitting", "--leaky-relu", "1.5", "--runs-dir", "unused"]);
+    let out =
+        trainer(&["train", "--recipe", "cpu-base", "--task", "kitting", "--leaky-relu", "1.5", "--runs-dir", "unused"]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("--leaky-relu must lie strictly between 0 and 1"), "{}", stderr(&out));
     // None of the refused runs left a folder behind.
     assert!(!runs_dir.exists(), "refused settings created {}", runs_dir.display());
     // Nor does a run that fails once created, before its first record.
     let missing = runs_dir.join("no-such-classifier");
-    let args = ["train", "--task", "stack", "--demos", "1", "--labels", "learned", "--runs-dir", runs];
+    let args =
+        ["train", "--recipe", "cpu-base", "--task", "stack", "--demos", "1", "--labels", "learned", "--runs-dir", runs];
     let out = trainer(&[&args[..], &["--classifier", missing.to_str().expect("utf-8")]].concat());
     assert!(!out.status.success());
     assert!(stderr(&out).contains("nothing was trained: removed the new run folder"), "{}", stderr(&out));
@@ -142,6 +155,8 @@ fn train_writes_a_complete_run_that_eval_loads_and_resume_continues() {
     let runs = dir.to_str().expect("utf-8");
     let args = [
         "train",
+        "--recipe",
+        "cpu-base",
         "--task",
         "stack",
         "--variant",
@@ -213,6 +228,8 @@ fn reeval_repeats_the_in_run_evaluations_and_compare_draws_it() {
     let s = |p: &Path| p.to_str().expect("utf-8").to_string();
     let args = [
         "train",
+        "--recipe",
+        "cpu-base",
         "--task",
         "stack",
         "--demos",
@@ -290,7 +307,7 @@ fn a_run_can_keep_its_demonstrations_out_of_the_buffer() {
     let runs = dir.join("runs");
     #[rustfmt::skip]
     let args = [
-        "train", "--task", "stack", "--demos", "3", "--buffer-demos", "0", "--base", "4", "--batch-size", "8",
+        "train", "--recipe", "cpu-base", "--task", "stack", "--demos", "3", "--buffer-demos", "0", "--base", "4", "--batch-size", "8",
         "--batch-steps", "4", "--eval-every", "2", "--eval-episodes", "1", "--runs-dir", runs.to_str().expect("utf-8"),
     ];
     let out = trainer(&args);
@@ -317,7 +334,7 @@ fn a_run_places_with_the_primitive_its_demonstrations_used() {
     assert_eq!(text.matches("\"place\":\"block\"").count(), 2, "{text}");
     #[rustfmt::skip]
     let train = |place: &str, runs: &Path| trainer(&[
-        "train", "--task", "kitting", "--demos-from", f, "--place", place, "--base", "4", "--batch-size", "8",
+        "train", "--recipe", "cpu-base", "--task", "kitting", "--demos-from", f, "--place", place, "--base", "4", "--batch-size", "8",
         "--batch-steps", "2", "--eval-every", "2", "--eval-episodes", "1", "--runs-dir", runs.to_str().expect("utf-8"),
     ]);
     let cup = train("cup", &dir.join("refused"));
@@ -345,7 +362,7 @@ fn a_resumed_run_ends_exactly_as_the_uninterrupted_one() {
     let runs = dir.join("runs");
     #[rustfmt::skip]
     let args = [
-        "train", "--task", "kitting", "--variant", "dqrm", "--demos", "2", "--base", "4", "--batch-size", "8",
+        "train", "--recipe", "cpu-base", "--task", "kitting", "--variant", "dqrm", "--demos", "2", "--base", "4", "--batch-size", "8",
         "--batch-steps", "12", "--eval-every", "3", "--eval-episodes", "1", "--checkpoint-every", "1",
         "--explore-buffer", "20", "--target-update-every", "5", "--counterfactual",
         "--policy-average", "0.8", "--demo-margin", "0.05", "--demo-margin-radius", "0.02", "--double-q", "--stem", "6", "--leaky-relu", "0.1",

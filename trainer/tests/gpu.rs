@@ -24,7 +24,7 @@ fn a_short_run_trains_on_the_gpu() {
     let runs = std::env::temp_dir().join(format!("dqrm-gpu-train-{}", std::process::id()));
     #[rustfmt::skip]
     trainer(&[
-        "train", "--task", "stack", "--variant", "dqrm", "--device", "wgpu", "--batch-steps", "3",
+        "train", "--recipe", "cpu-base", "--task", "stack", "--variant", "dqrm", "--device", "wgpu", "--batch-steps", "3",
         "--batch-size", "8", "--eval-every", "3", "--eval-episodes", "1",
         "--runs-dir", runs.to_str().expect("utf-8"),
     ]);

@@ -41,7 +41,7 @@ fn dqrm_learns_stacking_within_a_fixed_budget() {
     let _ = std::fs::remove_dir_all(&runs);
     #[rustfmt::skip]
     trainer(&[
-        "train", "--task", "stack", "--variant", "dqrm", "--seed", "0", "--demos", "10",
+        "train", "--recipe", "cpu-base", "--task", "stack", "--variant", "dqrm", "--seed", "0", "--demos", "10",
         "--batch-steps", BUDGET, "--eval-every", "1000000", "--eval-episodes", "20",
         "--runs-dir", runs.to_str().expect("utf-8"),
     ]);
@@ -63,25 +63,26 @@ fn dqrm_learns_stacking_within_a_fixed_budget() {
     let _ = std::fs::remove_dir_all(&runs);
 }
 
-/// Kitting (makespan 6) at 64×32 with the recipe that holds there
-/// (docs/RESULTS.md, "Placing by the block at 64×32"): five seeds reach 90%
-/// on 200 scenes within 196 batch steps, seed 0 reads 100% in-run from
-/// step 97. The budget is 200 batch steps; the check, ≥80% on test seeds
-/// 20–39, which neither training nor its evaluation saw.
+/// Kitting (makespan 6) at 64×32 from `trainer train --task kitting` and
+/// nothing but the budget: the default recipe, kitting-64 (its committed
+/// result: 10 of 10 seeds at 90% on 200 scenes by batch step 197). The
+/// budget is 200 batch steps; the check, ≥80% on test seeds 20–39, which
+/// neither training nor its evaluation saw.
 #[test]
-fn dqrm_learns_kitting_within_a_fixed_budget() {
+fn dqrm_learns_kitting_within_a_fixed_budget_from_the_default_recipe() {
     const KITTING_BUDGET: &str = "200";
     let runs = std::env::temp_dir().join(format!("dqrm-learning-kitting-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&runs);
     #[rustfmt::skip]
     trainer(&[
-        "train", "--task", "kitting", "--variant", "dqrm", "--seed", "0", "--demos", "10",
-        "--demo-margin", "0.05", "--target-update-every", "20", "--policy-average", "0.95", "--place", "block",
-        "--batch-steps", KITTING_BUDGET, "--eval-every", "1000000", "--eval-episodes", "20",
+        "train", "--task", "kitting", "--batch-steps", KITTING_BUDGET, "--eval-every", "1000000",
         "--runs-dir", runs.to_str().expect("utf-8"),
     ]);
     let run = std::fs::read_dir(&runs).expect("runs folder").next().expect("one run").expect("entry").path();
     assert_eq!(last_eval(&run)["batch_step"].as_u64(), Some(KITTING_BUDGET.parse().expect("number")));
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).expect("config")).expect("json");
+    assert_eq!(config["recipe"]["name"], "kitting-64", "{config}");
     let success = eval_success(&run, 20, 20);
     assert!(
         success >= 0.8,
@@ -141,7 +142,7 @@ fn dqrm_learns_stacking_with_a_learned_labelling_function() {
     assert!(svg.starts_with("<svg") && svg.contains("held-out"), "{svg:.200}");
     #[rustfmt::skip]
     trainer(&[
-        "train", "--task", "stack", "--variant", "dqrm", "--batch-steps", BUDGET, "--eval-every", "1000000",
+        "train", "--recipe", "cpu-base", "--task", "stack", "--variant", "dqrm", "--batch-steps", BUDGET, "--eval-every", "1000000",
         "--labels", "learned", "--classifier", &s(&classifier), "--runs-dir", &s(&runs),
     ]);
     let run = std::fs::read_dir(&runs).expect("runs folder").next().expect("one run").expect("entry").path();
@@ -152,7 +153,17 @@ fn dqrm_learns_stacking_with_a_learned_labelling_function() {
     assert!(success >= 0.8, "DQRM with learned labels reached {success} after {BUDGET} batch steps; 0.8 expected");
     // A classifier of another task is refused, saying which.
     let out = Command::new(env!("CARGO_BIN_EXE_trainer"))
-        .args(["train", "--task", "kitting", "--labels", "learned", "--classifier", &s(&classifier)])
+        .args([
+            "train",
+            "--recipe",
+            "cpu-base",
+            "--task",
+            "kitting",
+            "--labels",
+            "learned",
+            "--classifier",
+            &s(&classifier),
+        ])
         .args(["--batch-steps", "1", "--runs-dir", &s(&runs)])
         .output()
         .expect("trainer should start");

@@ -556,7 +556,7 @@ fn fault_args(runs: &Path) -> Vec<String> {
     let steps = FAULT_STEPS.to_string();
     #[rustfmt::skip]
     let args = [
-        "train", "--task", "kitting", "--variant", "dqrm", "--demos", "2", "--base", "4", "--batch-size", "8",
+        "train", "--recipe", "cpu-base", "--task", "kitting", "--variant", "dqrm", "--demos", "2", "--base", "4", "--batch-size", "8",
         "--batch-steps", &steps, "--eval-every", "4", "--eval-episodes", "1", "--checkpoint-every", "1",
         "--explore-buffer", "20", "--target-update-every", "5",
     ];

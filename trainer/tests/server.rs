@@ -72,7 +72,7 @@ fn trained() -> &'static Trained {
         let budget = BUDGET.to_string();
         #[rustfmt::skip]
         let args = [
-            "train", "--serve", "--runs-dir", s(&runs), "--demos-dir", s(&demos), "--web-dir", s(&web),
+            "train", "--recipe", "cpu-base", "--serve", "--runs-dir", s(&runs), "--demos-dir", s(&demos), "--web-dir", s(&web),
             "--task", "stack", "--variant", "dqrm", "--demos-from", s(&demos), "--base", "4", "--batch-size", "8",
             "--batch-steps", &budget, "--eval-every", "2", "--eval-episodes", "2", "--checkpoint-every", "1",
         ];
@@ -645,7 +645,7 @@ fn sigkill_mid_training_leaves_only_complete_files_and_resume_continues() {
     let runs = dir.join("runs");
     #[rustfmt::skip]
     let args = [
-        "train", "--task", "stack", "--variant", "dqrm", "--demos", "2", "--base", "4", "--batch-size", "8",
+        "train", "--recipe", "cpu-base", "--task", "stack", "--variant", "dqrm", "--demos", "2", "--base", "4", "--batch-size", "8",
         "--batch-steps", "40", "--eval-every", "1", "--eval-episodes", "1", "--checkpoint-every", "1",
         "--runs-dir", s(&runs),
     ];

@@ -143,3 +143,11 @@ fn flags_and_sets_override_the_default_recipe() {
     let none = Overrides { given: &given(&[]), sets: &[], ..at_320 };
     assert!(format!("{}", resolve_train(&none).err().expect("no task")).contains("--task"));
 }
+
+#[test]
+fn cpu_base_is_the_built_in_defaults_so_older_runs_and_tests_stay_reachable() {
+    for task in [TaskKind::Stack, TaskKind::Kitting] {
+        let base = load("cpu-base").expect("embedded").config(Some(task)).expect("resolves");
+        assert_eq!(TrainConfig { recipe: None, ..base }, TrainConfig::defaults(task), "{task}");
+    }
+}
