@@ -144,21 +144,22 @@ impl RunDir {
     }
 
     /// The checkpoint saved at the batch step of the best in-run evaluation
-    /// (the latest among ties).
+    /// among those with one (the latest among ties).
     pub fn best_checkpoint(&self) -> Result<CheckpointDir> {
         let curve = success_curve(&self.read_metrics()?);
-        let best = curve.iter().fold(None, |b: Option<(u64, f64)>, &(step, s)| match b {
+        if curve.is_empty() {
+            bail!("the run has no evaluation yet");
+        }
+        // Among the evaluations that have a checkpoint of their batch step.
+        let saved = curve.iter().filter(|(step, _)| self.checkpoint(&checkpoint_name(*step)).dir.is_dir());
+        let best = saved.fold(None, |b: Option<(u64, f64)>, &(step, s)| match b {
             Some((_, bs)) if bs > s => b,
             _ => Some((step, s)),
         });
-        let (step, success) = best.context("the run has no evaluation yet")?;
+        let (step, _) = best.context(
+            "no evaluation of the run has a checkpoint of its batch step; train with --checkpoint-every equal to --eval-every",
+        )?;
         let checkpoint = self.checkpoint(&checkpoint_name(step));
-        if !checkpoint.dir.is_dir() {
-            bail!(
-                "the best evaluation ({:.0}% at batch step {step}) has no checkpoint; train with --checkpoint-every equal to --eval-every",
-                100.0 * success
-            );
-        }
         Ok(checkpoint)
     }
 }
