@@ -16,8 +16,13 @@ use dqrm_shared::rm::RmState;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use burn::prelude::*;
+use dqrm_shared::net::{checkpoint, PickPlaceNet};
+
 use super::agent::Agent;
 use super::buffer::{ReplayBuffer, Transition};
+use super::run::Progress;
+use crate::rundir::RunDir;
 
 /// The `format` field of a checkpoint's loop state.
 pub const LOOP_STATE_FORMAT: &str = "dqrm-loop-state";
@@ -170,6 +175,55 @@ pub fn explore_transitions(
     }
     out.push(transition);
     Ok((out, next))
+}
+
+/// A run's latest checkpoint, read back for a resume.
+pub struct Resumed {
+    pub net: PickPlaceNet,
+    pub optimizer: burn::optim::ModuleOptimizer,
+    pub progress: Progress,
+    pub target: Option<PickPlaceNet>,
+    /// The policy's weight average, when the run keeps one (`net` is then
+    /// the online network).
+    pub average: Option<PickPlaceNet>,
+    pub loop_state: Option<LoopState>,
+}
+
+/// The latest checkpoint of `run`: weights, optimizer, progress, target
+/// network, the policy's average (when `averaged`) and loop state.
+pub fn load_latest(
+    run: &RunDir,
+    device: &Device,
+    optimizer: burn::optim::ModuleOptimizer,
+    net_config: &dqrm_shared::net::FcnConfig,
+    averaged: bool,
+) -> Result<Resumed> {
+    let Some(checkpoint) = run.latest()? else { bail!("{} has no checkpoint to resume from", run.root.display()) };
+    let dir = checkpoint.dir.display().to_string();
+    let meta = checkpoint.read_meta()?;
+    let weights = checkpoint.read_weights()?;
+    let policy = meta.load(&weights, device).with_context(|| format!("loading {dir}"))?;
+    let (net, average) = if averaged {
+        let bytes = checkpoint.read_online()?.with_context(|| {
+            format!("{dir} has no online network: it was saved by a run without --policy-average; resume it without")
+        })?;
+        (checkpoint::load_weights(net_config, &bytes, device).context("the online network")?, Some(policy))
+    } else {
+        (policy, None)
+    };
+    let opt_bytes = checkpoint.read_optimizer()?;
+    let record = burn::optim::OptimizerRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(opt_bytes))
+        .map_err(|e| anyhow::anyhow!("corrupt optimizer state in {dir}: {e}"))?;
+    let target = match checkpoint.read_target()? {
+        Some(bytes) => Some(checkpoint::load_weights(net_config, &bytes, device).context("the target network")?),
+        None => None,
+    };
+    let loop_state = match checkpoint.read_loop_state()? {
+        Some(text) => Some(LoopState::from_json(&text).with_context(|| format!("the loop state in {dir}"))?),
+        None => None,
+    };
+    let progress = Progress { batch_steps: meta.batch_steps, episodes: meta.episodes, env_steps: meta.env_steps };
+    Ok(Resumed { net, optimizer: optimizer.load_record(record), progress, target, average, loop_state })
 }
 
 #[cfg(test)]

@@ -20,7 +20,7 @@ use super::average::blend;
 use super::buffer::{demo_share, sample_even, ReplayBuffer, Transition};
 use super::eval::{evaluate, EvalResult};
 use super::labels::load_labels;
-use super::resume::{explore_transitions, ExploreLog, LoggedEpisode, LoopState};
+use super::resume::{explore_transitions, load_latest, ExploreLog, LoggedEpisode, LoopState};
 use super::step::{train_step, Batch, StepConfig};
 use crate::config::TrainConfig;
 use crate::progress::bar;
@@ -310,55 +310,6 @@ fn save(
     let files = CheckpointFiles { meta, weights, optimizer, target, online, loop_state: loop_state.to_json() };
     run.save_checkpoint(&files, config)?;
     Ok(())
-}
-
-/// A run's latest checkpoint, read back for a resume.
-struct Resumed {
-    net: PickPlaceNet,
-    optimizer: burn::optim::ModuleOptimizer,
-    progress: Progress,
-    target: Option<PickPlaceNet>,
-    /// The policy's weight average, when the run keeps one (`net` is then
-    /// the online network).
-    average: Option<PickPlaceNet>,
-    loop_state: Option<LoopState>,
-}
-
-/// The latest checkpoint of `run`: weights, optimizer, progress, target
-/// network, the policy's average (when `averaged`) and loop state.
-fn load_latest(
-    run: &RunDir,
-    device: &Device,
-    optimizer: burn::optim::ModuleOptimizer,
-    net_config: &dqrm_shared::net::FcnConfig,
-    averaged: bool,
-) -> Result<Resumed> {
-    let Some(checkpoint) = run.latest()? else { bail!("{} has no checkpoint to resume from", run.root.display()) };
-    let dir = checkpoint.dir.display().to_string();
-    let meta = checkpoint.read_meta()?;
-    let weights = checkpoint.read_weights()?;
-    let policy = meta.load(&weights, device).with_context(|| format!("loading {dir}"))?;
-    let (net, average) = if averaged {
-        let bytes = checkpoint.read_online()?.with_context(|| {
-            format!("{dir} has no online network: it was saved by a run without --policy-average; resume it without")
-        })?;
-        (checkpoint::load_weights(net_config, &bytes, device).context("the online network")?, Some(policy))
-    } else {
-        (policy, None)
-    };
-    let opt_bytes = checkpoint.read_optimizer()?;
-    let record = burn::optim::OptimizerRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(opt_bytes))
-        .map_err(|e| anyhow::anyhow!("corrupt optimizer state in {dir}: {e}"))?;
-    let target = match checkpoint.read_target()? {
-        Some(bytes) => Some(checkpoint::load_weights(net_config, &bytes, device).context("the target network")?),
-        None => None,
-    };
-    let loop_state = match checkpoint.read_loop_state()? {
-        Some(text) => Some(LoopState::from_json(&text).with_context(|| format!("the loop state in {dir}"))?),
-        None => None,
-    };
-    let progress = Progress { batch_steps: meta.batch_steps, episodes: meta.episodes, env_steps: meta.env_steps };
-    Ok(Resumed { net, optimizer: optimizer.load_record(record), progress, target, average, loop_state })
 }
 
 /// The demonstrations: from files (checked to be at the training
