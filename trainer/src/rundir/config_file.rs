@@ -171,6 +171,30 @@ mod tests {
     }
 
     #[test]
+    fn config_files_written_by_earlier_trainers_read() {
+        let fixture = |name: &str| {
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/configs").join(name);
+            read(&path).unwrap_or_else(|e| panic!("{name}: {e:#}"))
+        };
+        // Runs shipped before recipes (versions 9 and 4) and a run of the
+        // last trainer before them (version 12).
+        let shipped = fixture("v9-kitting-shipped.json");
+        assert_eq!((shipped.task, shipped.recipe.clone(), shipped.lr), (TaskKind::Kitting, None, 1e-3));
+        assert_eq!((shipped.leaky_relu, shipped.resolution()), (Some(0.1), dqrm_shared::camera::Resolution::PAPER));
+        let stack = fixture("v4-stack-shipped.json");
+        assert_eq!((stack.task, stack.policy_average, stack.lr_final), (TaskKind::Stack, 0.0, None));
+        let v12 = fixture("v12-kitting.json");
+        assert_eq!((v12.demo_margin, v12.place, v12.batch_steps), (0.05, PlaceAnchor::Block, 1));
+        // A version 1 run: the defaults of its day where it says nothing.
+        let v1 = fixture("v1-stack.json");
+        assert_eq!((v1.initial_q, v1.mask_invalid, v1.recipe), (0.0, false, None));
+        // Today's file records the recipe and reads back.
+        let mut config = shipped;
+        config.recipe = Some(crate::recipe::RecipeId { name: "kitting-320".into(), version: 1 });
+        assert_eq!(from_json(&to_json(&config)).expect("today's file"), config);
+    }
+
+    #[test]
     fn foreign_newer_or_unknown_configs_are_clear_errors() {
         let err = |text: &str| format!("{:#}", from_json(text).expect_err("refused"));
         assert!(err(r#"{"format":"other","task":"stack"}"#).contains("is not \"dqrm-run-config\""));
