@@ -102,7 +102,8 @@ pub struct ApiError {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunSummary {
-    /// The run's folder name, `<task>__<variant>__<seed>__<UTC time>`.
+    /// The run's folder name, `<task>__<variant>__s<seed>__<UTC time>` (a
+    /// sweep's cell: `c<index>__<task>__<variant>__s<seed>…`).
     pub name: String,
     pub task: TaskKind,
     pub variant: RewardScheme,
@@ -114,6 +115,10 @@ pub struct RunSummary {
     /// The checkpoint `latest` names, and its batch steps.
     pub latest_checkpoint: Option<String>,
     pub latest_batch_steps: Option<u64>,
+    /// The recipe the run started from, `NAME vVERSION` (absent for runs
+    /// from before recipes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recipe: Option<String>,
 }
 
 /// `GET /api/runs`, by name.
@@ -224,14 +229,8 @@ pub struct EpisodeFile {
     pub episodes: Vec<Episode>,
 }
 
-/// The names in a run folder that a reader outside the trainer opens (the
-/// page, from the shipped runs); the trainer's `rundir` owns the rest.
-pub mod run_files {
-    pub const RM_FILE: &str = "rm.json";
-    pub const METRICS_FILE: &str = "metrics.jsonl";
-    pub const CHECKPOINTS_DIR: &str = "checkpoints";
-    pub const EPISODES_DIR: &str = "episodes";
-}
+/// The names in a run folder ([`crate::run_files`], their one owner).
+pub use crate::run_files;
 
 /// The folder of the web app (`dist/`) that holds the shipped runs, copied
 /// there by trunk from `static/runs/`, so the page explores them with no

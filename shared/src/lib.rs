@@ -19,6 +19,7 @@ pub mod net;
 pub mod policy;
 pub mod render;
 pub mod rm;
+pub mod run_files;
 pub mod scene;
 pub mod seeds;
 pub mod task;

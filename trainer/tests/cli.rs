@@ -181,7 +181,7 @@ fn train_writes_a_complete_run_that_eval_loads_and_resume_continues() {
     let out = trainer(&args);
     assert!(out.status.success(), "{}", stderr(&out));
     let run = std::fs::read_dir(&dir).expect("runs dir").next().expect("one run").expect("entry").path();
-    assert!(run.file_name().expect("name").to_string_lossy().starts_with("stack__dqrm__0__"));
+    assert!(run.file_name().expect("name").to_string_lossy().starts_with("stack__dqrm__s0__"));
     for f in ["config.json", "rm.json", "metrics.jsonl", "latest", "success_vs_episodes.svg", "td_loss.svg"] {
         assert!(run.join(f).is_file(), "{f} missing");
     }

@@ -182,7 +182,7 @@ fn health_runs_config_rm_and_plots() {
     let runs: RunList = get(&server.url("/api/runs")).ok();
     assert_eq!(runs.runs.len(), 1);
     let summary = &runs.runs[0];
-    assert!(summary.name.starts_with("stack__dqrm__0__"), "{}", summary.name);
+    assert!(summary.name.starts_with("stack__dqrm__s0__"), "{}", summary.name);
     assert_eq!((summary.task, summary.seed, summary.resolution), (TaskKind::Stack, 0, Resolution::SMALL));
     assert_eq!(summary.batch_steps_budget, BUDGET);
     assert_eq!(summary.latest_checkpoint.as_deref(), Some(format!("step-{BUDGET}").as_str()));

@@ -147,9 +147,19 @@ impl Catalog {
     pub fn run_options(&self) -> Options {
         let mut options = vec![(String::new(), "—".to_string())];
         options.extend(self.runs.iter().map(|r| {
-            (r.name.clone(), format!("{} ({}, {} batch steps)", r.name, r.variant, r.latest_batch_steps.unwrap_or(0)))
+            let recipe = r.recipe.as_ref().map(|n| format!(", {n}")).unwrap_or_default();
+            let steps = r.latest_batch_steps.unwrap_or(0);
+            (r.name.clone(), format!("{} ({}{recipe}, {steps} batch steps)", r.name, r.variant))
         }));
         options
+    }
+
+    /// The chosen run's recipe, as the Policy panel shows it.
+    pub fn run_recipe(&self) -> String {
+        match self.runs.iter().find(|r| r.name == self.run) {
+            Some(r) => format!("recipe: {}", r.recipe.as_deref().unwrap_or("none (a run from before recipes)")),
+            None => String::new(),
+        }
     }
 
     /// Newest first.
@@ -261,6 +271,7 @@ mod tests {
             checkpoints: 1,
             latest_checkpoint: Some("step-90".into()),
             latest_batch_steps: Some(90),
+            recipe: (name == "b").then(|| "stack-64 v1".to_string()),
         };
         let mut catalog = Catalog::default();
         assert!(!catalog.server.is_connected(), "a page still connecting has no list to refresh");
@@ -272,9 +283,14 @@ mod tests {
         let names: Vec<String> = catalog.run_options().into_iter().map(|(v, _)| v).collect();
         assert_eq!(names, ["", "a", "b"]);
         assert_eq!((catalog.run.as_str(), catalog.episodes.len()), ("a", 1));
+        // The list and the panel name each run's recipe.
+        assert_eq!(catalog.run_options()[2].1, format!("b ({}, stack-64 v1, 90 batch steps)", RewardScheme::Dqrm));
+        assert_eq!(catalog.run_recipe(), "recipe: none (a run from before recipes)");
         // Run "a" deleted from the disk: the list no longer chooses it.
         catalog.set_runs(RunList { runs: vec![run("b")], unreadable: vec![] });
         assert_eq!((catalog.run.as_str(), catalog.episodes.len()), ("", 0));
+        catalog.select_run("b".into());
+        assert_eq!(catalog.run_recipe(), "recipe: stack-64 v1");
         catalog.set_shipped(ShippedRuns { format: String::new(), version: 1, runs: vec![] });
         assert!(!catalog.server.is_connected(), "the bundled runs are all there is");
     }

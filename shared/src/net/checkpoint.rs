@@ -31,9 +31,7 @@ pub const CHECKPOINT_FORMAT: &str = "dqrm-checkpoint";
 /// (`FcnConfig::context`): an older build would drop the field and then
 /// refuse the weights' extra tensors; the version message says why.
 pub const CHECKPOINT_VERSION: u32 = 4;
-/// File names inside a checkpoint folder.
-pub const META_FILE: &str = "checkpoint.json";
-pub const WEIGHTS_FILE: &str = "model.bpk";
+pub use crate::run_files::{META_FILE, WEIGHTS_FILE};
 
 /// What a checkpoint holds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

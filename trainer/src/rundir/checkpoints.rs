@@ -27,16 +27,7 @@ pub fn is_checkpoint_name(name: &str) -> bool {
     name.strip_prefix("step-").is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
 }
 
-/// Files of a checkpoint folder beside the description and the weights.
-pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
-/// The training loop's own state (`train::resume`); absent in checkpoints
-/// of trainers before exact resumes.
-pub const LOOP_STATE_FILE: &str = "training-state.json";
-/// The target network's weights, when the run has one.
-pub const TARGET_FILE: &str = "target.bpk";
-/// The online network's weights, when the run averages its policy
-/// (`TrainConfig::policy_average`: the weights file then holds the average).
-pub const ONLINE_FILE: &str = "online.bpk";
+pub use dqrm_shared::run_files::{LOOP_STATE_FILE, ONLINE_FILE, OPTIMIZER_FILE, TARGET_FILE};
 
 /// What a training run saves in a checkpoint.
 pub struct CheckpointFiles {

@@ -28,21 +28,37 @@ pub use checkpoints::{checkpoint_name, is_checkpoint_name, CheckpointDir, Checkp
 use crate::config::TrainConfig;
 use crate::files::write_atomic;
 
-pub use dqrm_shared::api::run_files::{CHECKPOINTS_DIR, EPISODES_DIR, METRICS_FILE, RM_FILE};
-
-pub const CONFIG_FILE: &str = "config.json";
-pub const LATEST_FILE: &str = "latest";
-/// Written when a run reaches its budget: what it ended with.
-pub const RESULT_FILE: &str = "result.json";
+pub use dqrm_shared::run_files::{
+    CHECKPOINTS_DIR, CONFIG_FILE, EPISODES_DIR, LATEST_FILE, METRICS_FILE, RESULT_FILE, RM_FILE,
+};
 
 /// Whether `path` is a run folder: a folder with a `config.json`.
 pub fn is_run(path: &Path) -> bool {
     path.join(CONFIG_FILE).is_file()
 }
 
-/// The folder name of a new run of `config` started at `stamp`.
-pub fn run_name(config: &TrainConfig, stamp: &str) -> String {
-    format!("{}__{}__{}__{stamp}", config.task, config.variant, config.seed)
+/// Where a run folder's name comes from: a run of `trainer train` (its
+/// UTC start time) or a sweep's cell (its index and the axes' values).
+pub enum NameOf<'a> {
+    Started(&'a str),
+    Cell(usize, &'a [(String, String)]),
+}
+
+/// The one scheme of run folder names: `<task>__<variant>__s<seed>__<UTC
+/// time>` for a run, `c<index>__<task>__<variant>__s<seed>[__<field>-<value>…]`
+/// for a cell (sorted like the cells), in the characters and length the
+/// lab server accepts.
+pub fn run_name(config: &TrainConfig, of: NameOf) -> String {
+    let base = format!("{}__{}__s{}", config.task, config.variant, config.seed);
+    let name = match of {
+        NameOf::Started(stamp) => format!("{base}__{stamp}"),
+        NameOf::Cell(index, axes) => {
+            let extra: String = axes.iter().map(|(k, v)| format!("__{k}-{v}")).collect();
+            format!("c{index:03}__{base}{extra}")
+        }
+    };
+    let safe = name.chars().map(|c| if c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-') { c } else { '_' });
+    safe.take(dqrm_shared::api::MAX_NAME_LEN).collect()
 }
 
 #[derive(Clone, Debug)]
@@ -54,7 +70,7 @@ impl RunDir {
     /// A new run folder under `base`, named after the config and the time,
     /// with the config in it.
     pub fn create(base: &Path, config: &TrainConfig) -> Result<Self> {
-        let run = Self::create_named(base, &run_name(config, &utc_stamp()))?;
+        let run = Self::create_named(base, &run_name(config, NameOf::Started(&utc_stamp())))?;
         // A run folder is one with its config: listed from now on.
         run.write_config(config)?;
         Ok(run)

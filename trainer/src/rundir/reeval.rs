@@ -18,8 +18,7 @@ use dqrm_shared::metrics::MetricRecord;
 use super::metrics::{append_record, read_records};
 use super::RunDir;
 
-/// The folder of a run's re-evaluations.
-pub const REEVAL_DIR: &str = "reeval";
+pub use dqrm_shared::run_files::REEVAL_DIR;
 
 /// An inclusive range of test seed indices, written `1000-1199`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -69,6 +69,7 @@ fn summary(run: &RunDir, name: &str, config: &TrainConfig) -> anyhow::Result<Run
         checkpoints: checkpoints.len(),
         latest_checkpoint: latest,
         latest_batch_steps,
+        recipe: config.recipe.as_ref().map(|r| r.to_string()),
     })
 }
 

@@ -199,16 +199,12 @@ pub fn axis_text(key: &str, v: &Value) -> String {
     }
 }
 
-/// `c007__stack__dqrm__s2` plus each other axis as `field-value`: a name
-/// the lab server accepts, unique by its index, sorted like the cells.
+/// `c007__stack__dqrm__s2` plus each other axis as `field-value`
+/// ([`crate::rundir::run_name`]): unique by its index.
 fn cell_name(index: usize, config: &TrainConfig, point: &[(String, Value)]) -> String {
-    let mut name = format!("c{index:03}__{}__{}__s{}", config.task, config.variant, config.seed);
-    for (k, v) in point.iter().filter(|(k, _)| !matches!(k.as_str(), "task" | "variant" | "seed")) {
-        name.push_str(&format!("__{k}-{}", axis_text(k, v)));
-    }
-    let safe: String =
-        name.chars().map(|c| if c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-') { c } else { '_' }).collect();
-    safe.chars().take(dqrm_shared::api::MAX_NAME_LEN).collect()
+    let named = |(k, _): &&(String, Value)| !matches!(k.as_str(), "task" | "variant" | "seed");
+    let axes: Vec<(String, String)> = point.iter().filter(named).map(|(k, v)| (k.clone(), axis_text(k, v))).collect();
+    crate::rundir::run_name(config, crate::rundir::NameOf::Cell(index, &axes))
 }
 
 #[cfg(test)]

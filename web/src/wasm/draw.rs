@@ -96,6 +96,7 @@ fn lists(app: &App) {
     let c = &app.catalog;
     dom::set_text("status", &c.status());
     dom::set_select("run", &c.run_options(), &c.run);
+    dom::set_text("run-recipe", &c.run_recipe());
     dom::set_disabled("runs-refresh", !c.server.is_connected());
     dom::set_select("checkpoint", &c.checkpoint_options(), &c.checkpoint);
     dom::set_select("episode-file", &c.episode_file_options(), &c.episode_file);
