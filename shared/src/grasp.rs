@@ -101,7 +101,7 @@ mod tests {
 
     fn oracle_episode(task: TaskKind, seed: u64) -> Episode {
         let mut env = Env::new(EnvConfig::paper(task), seed);
-        let mut oracle = (task.spec().oracle)(OracleOrder::Fixed, seed);
+        let mut oracle = crate::oracle::oracle(task, OracleOrder::Fixed, seed);
         rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order: OracleOrder::Fixed })
     }
 

@@ -16,6 +16,7 @@ pub mod grasp;
 pub mod hash;
 pub mod metrics;
 pub mod net;
+pub mod oracle;
 pub mod policy;
 pub mod render;
 pub mod rm;

@@ -8,8 +8,8 @@ use dqrm_shared::camera::Resolution;
 use dqrm_shared::env::{Env, EnvConfig, PlaceAnchor};
 use dqrm_shared::episode::{rollout, Source};
 use dqrm_shared::net::checkpoint::{self, CheckpointError, CheckpointMeta};
+use dqrm_shared::net::PolicySpec;
 use dqrm_shared::net::{FcnConfig, InputSpec, PickPlaceNet};
-use dqrm_shared::policy::PolicySpec;
 use dqrm_shared::rm::{RewardMachine, RewardScheme, PAPER_GAMMA};
 use dqrm_shared::task::{OracleOrder, TaskKind};
 
@@ -36,7 +36,7 @@ fn setup() -> (PickPlaceNet, InputSpec, FcnConfig, Device) {
 fn policy(spec: InputSpec, mask_invalid: bool) -> PolicySpec {
     let config = EnvConfig::paper(TaskKind::Stack).with_resolution(spec.resolution);
     let mut env = Env::new(config, 0);
-    let mut oracle = (TaskKind::Stack.spec().oracle)(OracleOrder::Fixed, 1);
+    let mut oracle = dqrm_shared::oracle::oracle(TaskKind::Stack, OracleOrder::Fixed, 1);
     let demo = rollout(&mut env, oracle.as_mut(), 1, Source::Oracle { order: OracleOrder::Fixed });
     let rm = RewardMachine::from_demonstrations(TaskKind::Stack, PAPER_GAMMA, &[demo.abstract_demo()]);
     PolicySpec::new(TaskKind::Stack, RewardScheme::Dqrm, spec, rm, mask_invalid).expect("a consistent policy")

@@ -12,7 +12,7 @@ use dqrm_shared::world::PhysicsConfig;
 
 fn oracle_episode(task: TaskKind, seed: u64) -> Episode {
     let mut env = Env::new(EnvConfig::paper(task).with_resolution(Resolution::SMALL), seed);
-    let mut oracle = (task.spec().oracle)(OracleOrder::Fixed, seed);
+    let mut oracle = dqrm_shared::oracle::oracle(task, OracleOrder::Fixed, seed);
     let episode = rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order: OracleOrder::Fixed });
     assert!(episode.success, "the oracle solves {task} seed {seed}");
     episode

@@ -10,7 +10,7 @@ use dqrm_shared::task::{OracleOrder, TaskKind};
 fn oracle_actions(task: TaskKind, seed: u64) -> Vec<Action> {
     let mut env = Env::new(EnvConfig::paper(task), seed);
     let order = OracleOrder::Arbitrary;
-    let mut oracle = (task.spec().oracle)(order, seed);
+    let mut oracle = dqrm_shared::oracle::oracle(task, order, seed);
     rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order }).actions().collect()
 }
 

@@ -12,7 +12,7 @@ const V1: &str = include_str!("fixtures/episodes-v1.jsonl");
 fn demo(task: TaskKind, seed: u64) -> dqrm_shared::episode::Episode {
     let mut env = Env::new(EnvConfig::paper(task), seed);
     let order = OracleOrder::Arbitrary;
-    let mut oracle = (task.spec().oracle)(order, seed);
+    let mut oracle = dqrm_shared::oracle::oracle(task, order, seed);
     rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order })
 }
 
@@ -55,7 +55,7 @@ fn the_place_anchor_is_written_only_when_not_the_cup() {
     let cup = demo(TaskKind::Kitting, 5);
     assert!(!cup.to_json_line().contains("\"place\":"));
     let mut env = Env::new(EnvConfig::paper(TaskKind::Kitting).with_place(PlaceAnchor::Block), 5);
-    let mut oracle = (TaskKind::Kitting.spec().oracle)(OracleOrder::Arbitrary, 5);
+    let mut oracle = dqrm_shared::oracle::oracle(TaskKind::Kitting, OracleOrder::Arbitrary, 5);
     let block = rollout(&mut env, oracle.as_mut(), 5, Source::Oracle { order: OracleOrder::Arbitrary });
     assert!(block.success);
     let line = block.to_json_line();

@@ -12,7 +12,7 @@ fn success_rate(task: TaskKind, order: OracleOrder, n: u64) -> f64 {
     let mut failures = vec![];
     for i in 0..n {
         let seed = train_seed(i);
-        let mut oracle = (task.spec().oracle)(order, seed);
+        let mut oracle = dqrm_shared::oracle::oracle(task, order, seed);
         let ep = rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order });
         if !ep.success {
             let outcomes: Vec<_> = ep.steps.iter().map(|s| format!("{:?}", s.outcome)).collect();

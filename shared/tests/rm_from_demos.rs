@@ -13,7 +13,7 @@ fn demos(task: TaskKind, order: OracleOrder, n: u64) -> Vec<AbstractDemo> {
     (0..n)
         .map(|i| {
             let seed = train_seed(i);
-            let mut oracle = (task.spec().oracle)(order, seed);
+            let mut oracle = dqrm_shared::oracle::oracle(task, order, seed);
             let ep = rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order });
             assert!(ep.success);
             ep.abstract_demo()

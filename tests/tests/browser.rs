@@ -80,7 +80,7 @@ fn oracle_episode() -> Episode {
         .map(train_seed)
         .map(|seed| {
             let mut env = Env::new(config, seed);
-            let mut oracle = (TaskKind::Stack.spec().oracle)(OracleOrder::Fixed, seed);
+            let mut oracle = dqrm_shared::oracle::oracle(TaskKind::Stack, OracleOrder::Fixed, seed);
             rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order: OracleOrder::Fixed })
         })
         .find(|episode| episode.success)

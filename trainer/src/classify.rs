@@ -47,7 +47,7 @@ pub fn collect(config: EnvConfig, episodes: u64, epsilon: f32, seed: u64) -> Vec
     for i in 0..episodes {
         let seed = classify_seed(i);
         env.reset(seed);
-        let mut oracle = (config.task.spec().oracle)(OracleOrder::Arbitrary, seed);
+        let mut oracle = dqrm_shared::oracle::oracle(config.task, OracleOrder::Arbitrary, seed);
         let eps = if i % 2 == 0 { 0.0 } else { epsilon };
         let sample = |env: &Env| Sample {
             rgb: env.frame().rgb.clone(),

@@ -26,7 +26,7 @@ pub fn generate(config: EnvConfig, order: OracleOrder, n: u64, seed_start: u64) 
             break;
         }
         let seed = train_seed(seed_start + i);
-        let mut oracle = (config.task.spec().oracle)(order, seed);
+        let mut oracle = dqrm_shared::oracle::oracle(config.task, order, seed);
         let episode = rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order });
         if episode.success {
             episodes.push(episode);

@@ -10,7 +10,7 @@ use dqrm_shared::camera::Resolution;
 use dqrm_shared::env::{Env, EnvConfig};
 use dqrm_shared::episode::Episode;
 use dqrm_shared::net::Heatmaps;
-use dqrm_shared::policy::PolicySpec;
+use dqrm_shared::net::PolicySpec;
 use dqrm_shared::render::RenderBox;
 use dqrm_shared::task::TaskKind;
 

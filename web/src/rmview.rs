@@ -112,7 +112,7 @@ mod tests {
             .map(|seed| {
                 let config = EnvConfig::paper(TaskKind::Stack).with_resolution(Resolution::SMALL);
                 let mut env = Env::new(config, seed);
-                let mut oracle = (TaskKind::Stack.spec().oracle)(OracleOrder::Arbitrary, seed);
+                let mut oracle = dqrm_shared::oracle::oracle(TaskKind::Stack, OracleOrder::Arbitrary, seed);
                 rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order: OracleOrder::Arbitrary })
                     .abstract_demo()
             })

@@ -179,7 +179,7 @@ mod tests {
         let config = EnvConfig::paper(TaskKind::Stack).with_resolution(Resolution::SMALL);
         let mut env = Env::new(config, 1);
         let before = Env::restore(&env.snapshot()).expect("restores");
-        let mut oracle = (TaskKind::Stack.spec().oracle)(OracleOrder::Fixed, 1);
+        let mut oracle = dqrm_shared::oracle::oracle(TaskKind::Stack, OracleOrder::Fixed, 1);
         let step = env.step(oracle.act(&env)).expect("step");
         let tr = &step.info.trajectory;
         let touch = tr.waypoints.iter().find(|w| w.suction).expect("the cup switches on at the block");

@@ -197,7 +197,7 @@ pub(crate) mod tests {
     pub(crate) fn oracle_episode_at(seed: u64, resolution: Resolution) -> Episode {
         let config = EnvConfig::paper(TaskKind::Stack).with_resolution(resolution);
         let mut env = Env::new(config, seed);
-        let mut oracle = (TaskKind::Stack.spec().oracle)(OracleOrder::Fixed, seed);
+        let mut oracle = dqrm_shared::oracle::oracle(TaskKind::Stack, OracleOrder::Fixed, seed);
         rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order: OracleOrder::Fixed })
     }
 

@@ -9,11 +9,10 @@ use burn::store::ModuleRecord;
 use burn::tensor::Bytes;
 use serde::{Deserialize, Serialize};
 
-use super::{FcnConfig, InputSpec, PickPlaceNet};
+use super::{FcnConfig, InputSpec, PickPlaceNet, PolicySpec};
 use crate::env::PlaceAnchor;
 use crate::episode::format_hash;
 use crate::hash::StateHasher;
-use crate::policy::PolicySpec;
 use crate::rm::format::RmFile;
 use crate::rm::{RewardMachine, RewardScheme};
 use crate::task::TaskKind;

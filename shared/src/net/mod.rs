@@ -7,6 +7,7 @@ pub mod checkpoint;
 pub mod classifier;
 pub mod fcn;
 pub mod input;
+pub mod policy_spec;
 
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -20,6 +21,7 @@ use crate::world::BlockColour;
 pub use dqrm_kernels::burn as nhwc;
 pub use fcn::{Fcn, FcnConfig};
 pub use input::InputSpec;
+pub use policy_spec::{PolicyError, PolicySpec};
 
 /// Network sizes, chosen per machine.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -3,15 +3,10 @@
 //! a slightly different colour. Goal: red in plate 1, green in plate 2 (the
 //! middle), blue in plate 3.
 
-use rand::seq::SliceRandom;
-use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::{pixel_over, rests_in_plate, rests_on_table, sample_positions, OracleOrder, TaskKind, TaskSpec};
-use crate::action::Action;
-use crate::env::Env;
+use super::{rests_in_plate, rests_on_table, sample_positions, TaskKind, TaskSpec};
 use crate::features::FeatureSet;
-use crate::policy::Policy;
 use crate::scene::{plate_centre, BLOCK_HALF, CONTAINER_CENTRE, CONTAINER_INNER, CONTAINER_WALL_T, WORKSPACE_Y};
 use crate::world::{BlockColour, Layout, World};
 
@@ -49,7 +44,6 @@ pub const SPEC: TaskSpec = TaskSpec {
     spawn,
     features,
     is_goal,
-    oracle,
 };
 
 /// Blocks are spawned in the part of the workspace left of the container.
@@ -80,41 +74,4 @@ fn is_goal(f: FeatureSet) -> bool {
 
 fn colour_index(c: BlockColour) -> usize {
     BlockColour::ALL.iter().position(|&x| x == c).expect("every colour is in ALL")
-}
-
-fn oracle(order: OracleOrder, seed: u64) -> Box<dyn Policy> {
-    let mut blocks = [0, 1, 2];
-    if order == OracleOrder::Arbitrary {
-        blocks.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ ORACLE_SALT));
-    }
-    Box::new(KittingOracle { order: blocks })
-}
-
-/// Keeps the oracle's draws apart from the scene's.
-const ORACLE_SALT: u64 = 0x5eed_04ac_1e00_0002;
-
-/// Picks the next block not yet in its plate, in `order`, and places it on
-/// its plate's centre.
-struct KittingOracle {
-    order: [usize; 3],
-}
-
-impl Policy for KittingOracle {
-    fn act(&mut self, env: &Env) -> Action {
-        let world = env.world();
-        let plate_of = |i: usize| GOAL[i].1;
-        if let Some(i) = world.held() {
-            let (x, y) = plate_centre(plate_of(i));
-            let (u, v) = pixel_over(env, x, y);
-            return Action::place(u, v);
-        }
-        let next = self
-            .order
-            .into_iter()
-            .find(|&i| !rests_in_plate(&world.block(i), plate_centre(plate_of(i))))
-            .unwrap_or(self.order[0]);
-        let b = world.block(next);
-        let (u, v) = pixel_over(env, b.centre[0], b.centre[1]);
-        Action::pick(u, v)
-    }
 }

@@ -1,6 +1,6 @@
 //! The tasks, registered in one table. Each task file builds its scene,
-//! states its goal as typed data, detects its features (the paper's atomic
-//! propositions) and provides its oracle demonstrator.
+//! states its goal as typed data and detects its features (the paper's
+//! atomic propositions); its oracle demonstrator is in `crate::oracle`.
 
 pub mod kitting;
 pub mod stack;
@@ -9,9 +9,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::env::Env;
 use crate::features::FeatureSet;
-use crate::policy::Policy;
 use crate::scene::{BLOCK_HALF, PLATE_HALF, PLATE_TOP_Z, SPAWN_EDGE_MARGIN, SPAWN_MIN_SEPARATION, WORKSPACE_X};
 use crate::world::{BlockState, Layout, World};
 
@@ -49,8 +47,6 @@ pub struct TaskSpec {
     pub features: fn(&World) -> FeatureSet,
     /// Whether an abstract state is a goal.
     pub is_goal: fn(FeatureSet) -> bool,
-    /// An oracle demonstrator for one episode.
-    pub oracle: fn(OracleOrder, u64) -> Box<dyn Policy>,
 }
 
 /// The registry: every task, once.
@@ -135,9 +131,4 @@ pub fn sample_positions(rng: &mut ChaCha8Rng, n: usize, y_range: (f32, f32)) -> 
         }
     }
     out
-}
-
-/// The pixel over world `(x, y)`, for oracles.
-pub fn pixel_over(env: &Env, x: f32, y: f32) -> (u32, u32) {
-    env.config().resolution.pixel_from_world(x, y).expect("oracle targets should lie in the workspace")
 }

@@ -7,14 +7,10 @@
 //! to the same abstract state, and the oracle's demonstrations give the
 //! paper's 3-state chain whichever block they pick.
 
-use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{pixel_over, rests_on, rests_on_table, sample_positions, OracleOrder, TaskKind, TaskSpec};
-use crate::action::Action;
-use crate::env::Env;
+use super::{rests_on, rests_on_table, sample_positions, TaskKind, TaskSpec};
 use crate::features::FeatureSet;
-use crate::policy::Policy;
 use crate::scene::{BLOCK_HALF, WORKSPACE_Y};
 use crate::world::{BlockColour, Layout, World};
 
@@ -29,7 +25,6 @@ pub const SPEC: TaskSpec = TaskSpec {
     spawn,
     features,
     is_goal,
-    oracle,
 };
 
 fn spawn(world: &mut World, rng: &mut ChaCha8Rng) {
@@ -57,38 +52,4 @@ fn features(world: &World) -> FeatureSet {
 /// `b_on_a` cannot hold without it).
 fn is_goal(f: FeatureSet) -> bool {
     f.get(2)
-}
-
-fn oracle(order: OracleOrder, seed: u64) -> Box<dyn Policy> {
-    let first = match order {
-        OracleOrder::Fixed => 0,
-        OracleOrder::Arbitrary => ChaCha8Rng::seed_from_u64(seed ^ ORACLE_SALT).random_range(0..2),
-    };
-    Box::new(StackOracle { first })
-}
-
-/// Keeps the oracle's draws apart from the scene's.
-const ORACLE_SALT: u64 = 0x5eed_04ac_1e00_0001;
-
-/// Picks block `first` at its centre, places it on the other's centre.
-struct StackOracle {
-    first: usize,
-}
-
-impl Policy for StackOracle {
-    fn act(&mut self, env: &Env) -> Action {
-        let world = env.world();
-        let other = world.block(1 - self.first);
-        match world.held() {
-            None => {
-                let b = world.block(self.first);
-                let (u, v) = pixel_over(env, b.centre[0], b.centre[1]);
-                Action::pick(u, v)
-            }
-            Some(_) => {
-                let (u, v) = pixel_over(env, other.centre[0], other.centre[1]);
-                Action::place(u, v)
-            }
-        }
-    }
 }

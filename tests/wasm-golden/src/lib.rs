@@ -14,7 +14,7 @@ use dqrm_shared::task::{OracleOrder, TaskKind};
 pub fn episode_hash(task: TaskKind, seed: u64) -> u64 {
     let mut env = Env::new(EnvConfig::paper(task), seed);
     let order = OracleOrder::Arbitrary;
-    let mut oracle = (task.spec().oracle)(order, seed);
+    let mut oracle = dqrm_shared::oracle::oracle(task, order, seed);
     rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order });
     env.state_hash()
 }

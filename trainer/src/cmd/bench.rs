@@ -126,7 +126,7 @@ fn world(args: &Args) {
     let mut successes = vec![false; args.reps];
     let ts = timed(args.reps, |i| {
         let seed = train_seed(2000 + i as u64);
-        let mut oracle = (spec.oracle)(OracleOrder::Fixed, seed);
+        let mut oracle = dqrm_shared::oracle::oracle(spec.kind, OracleOrder::Fixed, seed);
         let ep = rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order: OracleOrder::Fixed });
         successes[i] = ep.success;
     });

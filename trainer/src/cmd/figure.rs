@@ -57,7 +57,7 @@ pub fn run(args: Args) -> Result<()> {
 pub fn oracle_episode(config: EnvConfig, seed: u64, mut visit: impl FnMut(&Env)) -> Result<()> {
     let test = test_seed(seed);
     let mut env = Env::new(config, test);
-    let mut oracle = (config.task.spec().oracle)(OracleOrder::Fixed, test);
+    let mut oracle = dqrm_shared::oracle::oracle(config.task, OracleOrder::Fixed, test);
     while !env.is_done() {
         visit(&env);
         env.step(oracle.act(&env))?;

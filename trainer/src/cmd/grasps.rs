@@ -262,7 +262,7 @@ mod tests {
         use dqrm_shared::task::{OracleOrder, TaskKind};
         let order = OracleOrder::Fixed;
         let mut env = Env::new(EnvConfig::paper(TaskKind::Kitting), 4);
-        let mut oracle = (TaskKind::Kitting.spec().oracle)(order, 4);
+        let mut oracle = dqrm_shared::oracle::oracle(TaskKind::Kitting, order, 4);
         let mut episode = rollout(&mut env, oracle.as_mut(), 4, Source::Oracle { order });
         assert!(matches!(episode.steps[1].outcome, Outcome::Placed { .. }));
         let placed =

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use dqrm_shared::metrics::success_curve;
 use dqrm_shared::net::checkpoint::{CheckpointMeta, META_FILE, WEIGHTS_FILE};
-use dqrm_shared::policy::PolicySpec;
+use dqrm_shared::net::PolicySpec;
 use dqrm_shared::rm::RewardMachine;
 
 use super::{config_file, is_run, RunDir, CONFIG_FILE, LATEST_FILE, RM_FILE};

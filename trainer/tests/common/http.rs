@@ -193,7 +193,7 @@ pub fn raw_get(addr: &str, path: &str) -> (u16, String) {
 pub fn oracle_upload(seed: u64) -> Option<DemoUpload> {
     let config = EnvConfig::paper(TaskKind::Stack).with_resolution(Resolution::SMALL);
     let mut env = Env::new(config, seed);
-    let mut oracle = (TaskKind::Stack.spec().oracle)(OracleOrder::Fixed, seed);
+    let mut oracle = dqrm_shared::oracle::oracle(TaskKind::Stack, OracleOrder::Fixed, seed);
     let episode = rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order: OracleOrder::Fixed });
     episode.success.then(|| DemoUpload {
         task: episode.task,
