@@ -22,8 +22,8 @@ fn dry_run(args: &[&str]) -> serde_json::Value {
 fn recipes_lists_each_with_the_result_behind_it() {
     let text = stdout(&trainer(&["recipes"]));
     let line = |name: &str| text.lines().skip_while(|l| !l.starts_with(name)).nth(1).unwrap_or_default().to_string();
-    assert!(line("kitting-64 ").contains("10 of 10 seeds ≥90% on 200 scenes"), "{text}");
-    assert!(line("kitting-64 ").contains("97.6% from batch step 500"), "{text}");
+    assert!(line("kitting-64 ").contains("15 of 15 seeds ≥90% on 200 scenes"), "{text}");
+    assert!(line("kitting-64 ").contains("97.9% from batch step 500"), "{text}");
     for name in
         ["paper ", "paper-loop-cpu", "cpu-base", "stack-64", "stack-160", "stack-320", "kitting-160", "kitting-320"]
     {

@@ -60,9 +60,9 @@ fn each_task_and_camera_has_one_default_and_it_is_backed_by_a_committed_summary(
 #[test]
 fn the_backing_line_is_read_from_the_summary() {
     let line = backing_line(&load("kitting-64").expect("embedded")).expect("a line");
-    assert!(line.starts_with("10 of 10 seeds ≥90% on 200 scenes"), "{line}");
-    assert!(line.contains("10 of 10 never below 80% after") && line.contains("97.6% from batch step 500"), "{line}");
-    assert!(line.ends_with("(kitting-ablation-place-block-10-reeval)"), "{line}");
+    assert!(line.starts_with("15 of 15 seeds ≥90% on 200 scenes"), "{line}");
+    assert!(line.contains("15 of 15 never below 80% after") && line.contains("97.9% from batch step 500"), "{line}");
+    assert!(line.ends_with("(kitting-ablation-place-block-10-reeval + defaults-kitting-64-reeval)"), "{line}");
     let old = backing_line(&load("paper-loop-cpu").expect("embedded")).expect("a line");
     assert!(old.contains("whether they held: not recorded"), "a version 1 summary: {old}");
 }
