@@ -186,7 +186,7 @@ fn axes_label(sweep: Option<&SweepDir>, run: &RunDir) -> String {
 fn curve(run: &RunDir, extra: &str, reeval: Option<TestSeeds>) -> Result<RunCurve> {
     let config = run.read_config()?;
     let name = run.root.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let group = format!("{} {} {extra}", config.task, config.variant.label()).trim_end().to_string();
+    let group = format!("{} {} {extra}", config.setup.task, config.setup.variant.label()).trim_end().to_string();
     let metrics = match reeval {
         None => run.read_metrics()?,
         Some(seeds) => {
@@ -201,7 +201,7 @@ fn curve(run: &RunDir, extra: &str, reeval: Option<TestSeeds>) -> Result<RunCurv
     Ok(RunCurve {
         name,
         group,
-        seed: config.seed,
+        seed: config.setup.seed,
         points: success_curve(&metrics),
         by_episode: success_by_episode(&metrics),
     })

@@ -12,6 +12,22 @@ use crate::train::agent::Agent;
 use crate::train::eval::evaluate;
 use crate::train::run::train;
 
+/// What `--resume` refuses beside it: every training setting (clap's
+/// group of each part of the config) and the options of a new run.
+const TRAINING_GROUPS: [&str; 11] = [
+    "TrainConfig",
+    "SetupConfig",
+    "NetConfig",
+    "ExploreConfig",
+    "OptimConfig",
+    "LossConfig",
+    "EvalConfig",
+    "runs_dir",
+    "recipe",
+    "set",
+    "dry_run",
+];
+
 #[derive(clap::Args)]
 #[command(after_help = "Every setting starts at the recipe's: with --recipe that one, else the recipe that holds for \
 --task at --resolution (or at the camera of --demos-from). A flag overrides one setting of it, --set KEY=VALUE any. \
@@ -19,7 +35,7 @@ use crate::train::run::train;
 pub struct Args {
     /// Continue the run in this folder from its latest checkpoint (its
     /// config.json gives every setting, so no training option comes with it).
-    #[arg(long, conflicts_with_all = ["TrainConfig", "runs_dir", "recipe", "set"])]
+    #[arg(long, conflicts_with_all = TRAINING_GROUPS)]
     resume: Option<PathBuf>,
     /// The recipe to start from: a name (`trainer recipes`) or a recipe
     /// file (default: the one that holds for the task and resolution).
@@ -100,8 +116,8 @@ pub fn run(args: Args, matches: &clap::ArgMatches) -> Result<()> {
     let e = &summary.final_eval;
     println!(
         "{} {}: greedy success {:.0}% on {} test seeds (mean return {:.3}) after {} batch steps, {} episodes, {:.0} s -> {}",
-        config.task,
-        config.variant.label(),
+        config.setup.task,
+        config.setup.variant.label(),
         100.0 * e.success_rate,
         e.episodes,
         e.mean_return,
@@ -170,7 +186,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
 fn new_config(args: &Args, given: &BTreeSet<String>) -> Result<TrainConfig> {
     // Folders become their files, so the run's config names exactly the
     // demonstrations it was trained on.
-    let demos_from = crate::files::episode_files(&args.config.demos_from)?;
+    let demos_from = crate::files::episode_files(&args.config.setup.demos_from)?;
     let demos_resolution = match demos_from.first() {
         Some(path) => crate::files::read_episodes(path)?.first().map(|e| e.resolution),
         None => None,
@@ -184,7 +200,7 @@ fn new_config(args: &Args, given: &BTreeSet<String>) -> Result<TrainConfig> {
     };
     let resolved = crate::recipe::resolve_train(&overrides)?;
     let mut config = resolved.config;
-    config.demos_from = demos_from;
+    config.setup.demos_from = demos_from;
     // Refused settings leave no run folder behind.
     config.validate().map_err(anyhow::Error::msg)?;
     eprintln!("recipe: {} ({})", resolved.recipe.id(), resolved.recipe.about);

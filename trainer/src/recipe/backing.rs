@@ -80,7 +80,7 @@ pub fn backing_line(recipe: &Recipe) -> Result<String> {
         Some(n) => format!("on {n} scenes"),
         None => {
             let task = recipe.resolved_task()?.unwrap_or(dqrm_shared::task::TaskKind::Stack);
-            format!("on the runs' own {} evaluation scenes", recipe.config(Some(task))?.eval_episodes)
+            format!("on the runs' own {} evaluation scenes", recipe.config(Some(task))?.eval.eval_episodes)
         }
     };
     let mut line = format!("{reached} of {seeds} seeds ≥{:.0}% {on} within {budget} batch steps", 100.0 * level);

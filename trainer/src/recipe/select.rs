@@ -60,21 +60,21 @@ pub fn resolve_train(o: &Overrides) -> Result<Resolved> {
                 bail!("name a task (--task stack or --task kitting) or a recipe (--recipe NAME, `trainer recipes`)");
             }
             let res = hinted.unwrap_or(Resolution::DEFAULT);
-            match default_for(o.parsed.task, res) {
+            match default_for(o.parsed.setup.task, res) {
                 Some(r) => r,
                 None => {
-                    let r =
-                        default_for(o.parsed.task, Resolution::DEFAULT).context("every task has a default recipe")?;
+                    let r = default_for(o.parsed.setup.task, Resolution::DEFAULT)
+                        .context("every task has a default recipe")?;
                     notes.push(format!(
                         "no recipe is measured for {} at {res}: starting from {} at {res}",
-                        o.parsed.task, r.name
+                        o.parsed.setup.task, r.name
                     ));
                     r
                 }
             }
         }
     };
-    let base = recipe.config(given("task").then_some(o.parsed.task))?;
+    let base = recipe.config(given("task").then_some(o.parsed.setup.task))?;
     let (start, flags) = (fields_of(&base), fields_of(o.parsed));
     let mut fields = start.clone();
     for field in o.given.iter().filter(|f| flags.contains_key(*f)) {
@@ -86,7 +86,7 @@ pub fn resolve_train(o: &Overrides) -> Result<Resolved> {
             fields.insert("resolution".into(), serde_json::to_value(res)?);
         }
     }
-    let known = defaults_json(base.task);
+    let known = defaults_json(base.setup.task);
     for set in o.sets {
         let (key, value) = parse_set(set)?;
         if !known.contains_key(&key) {

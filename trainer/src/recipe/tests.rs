@@ -70,13 +70,24 @@ fn the_backing_line_is_read_from_the_summary() {
 #[test]
 fn the_paper_recipe_is_the_appendix() {
     let c = load("paper").expect("embedded").config(Some(TaskKind::Stack)).expect("resolves");
-    assert_eq!((c.preset, c.resolution(), c.fcn(6).stride), (NetPreset::Paper, Resolution::PAPER, 1));
-    assert_eq!((c.lr, c.lr_warmup, c.batch_size, c.train_every, c.gamma), (1e-5, 0, 64, 8, 0.7));
-    assert_eq!((c.epsilon, c.horizon, c.demo_buffer, c.explore_buffer, c.demos), (0.3, 8, 1000, 1000, 10));
-    assert!(!c.mask_invalid && c.initial_q == 0.0 && c.target_update_every == 0 && c.demo_margin == 0.0);
+    assert_eq!((c.net.preset, c.resolution(), c.fcn(6).stride), (NetPreset::Paper, Resolution::PAPER, 1));
+    assert_eq!(
+        (c.optim.lr, c.optim.lr_warmup, c.optim.batch_size, c.optim.train_every, c.loss.gamma),
+        (1e-5, 0, 64, 8, 0.7)
+    );
+    assert_eq!(
+        (c.explore.epsilon, c.setup.horizon, c.optim.demo_buffer, c.optim.explore_buffer, c.setup.demos),
+        (0.3, 8, 1000, 1000, 10)
+    );
+    assert!(
+        !c.explore.mask_invalid
+            && c.loss.initial_q == 0.0
+            && c.loss.target_update_every == 0
+            && c.loss.demo_margin == 0.0
+    );
     let cpu = load("paper-loop-cpu").expect("embedded").config(Some(TaskKind::Stack)).expect("resolves");
     assert_eq!(
-        (cpu.preset, cpu.resolution(), cpu.lr, cpu.mask_invalid),
+        (cpu.net.preset, cpu.resolution(), cpu.optim.lr, cpu.explore.mask_invalid),
         (NetPreset::Cpu, Resolution::SMALL, 3e-3, false)
     );
 }
@@ -105,7 +116,7 @@ fn a_file_recipe_overrides_its_base_and_a_cycle_is_an_error() {
     };
     let mine = write("mine", "kitting-64");
     let c = load(&mine).expect("a file").config(None).expect("resolves");
-    assert_eq!((c.seed, c.demo_margin, c.task), (7, 0.05, TaskKind::Kitting));
+    assert_eq!((c.setup.seed, c.loss.demo_margin, c.setup.task), (7, 0.05, TaskKind::Kitting));
     assert_eq!(c.recipe, Some(RecipeId { name: "mine".into(), version: 2 }));
     write("a", "b.toml");
     let b = write("b", "a.toml");
@@ -118,7 +129,7 @@ fn a_file_recipe_overrides_its_base_and_a_cycle_is_an_error() {
 
 #[test]
 fn flags_and_sets_override_the_default_recipe() {
-    let parsed = TrainConfig { seed: 4, lr: 2e-3, ..TrainConfig::defaults(TaskKind::Kitting) };
+    let parsed = TrainConfig::defaults(TaskKind::Kitting).with(|c| (c.setup.seed, c.optim.lr) = (4, 2e-3));
     let sets = ["place=cup".to_string(), "demo-margin=0.1".to_string()];
     let o = Overrides {
         parsed: &parsed,
@@ -130,8 +141,8 @@ fn flags_and_sets_override_the_default_recipe() {
     let r = resolve_train(&o).expect("resolves");
     assert_eq!(r.recipe.name, "kitting-64");
     let c = &r.config;
-    assert_eq!((c.seed, c.lr, c.demo_margin, c.target_update_every), (4, 2e-3, 0.1, 20));
-    assert_eq!(c.place, dqrm_shared::env::PlaceAnchor::Cup);
+    assert_eq!((c.setup.seed, c.optim.lr, c.loss.demo_margin, c.loss.target_update_every), (4, 2e-3, 0.1, 20));
+    assert_eq!(c.setup.place, dqrm_shared::env::PlaceAnchor::Cup);
     let changed: Vec<&str> = r.changed.iter().map(|c| c.0.as_str()).collect();
     assert_eq!(changed, ["demo_margin", "lr", "place", "seed"]);
     // The demonstrations' camera picks the recipe; a flag names it instead.

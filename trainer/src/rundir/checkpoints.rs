@@ -239,7 +239,7 @@ impl CheckpointDir {
     fn older_mask_invalid(&self) -> Result<bool> {
         let path = self.dir.join(CONFIG_FILE);
         match path.is_file() {
-            true => Ok(config_file::read(&path)?.mask_invalid),
+            true => Ok(config_file::read(&path)?.explore.mask_invalid),
             false => Ok(false),
         }
     }

@@ -91,6 +91,11 @@ pub fn from_value(mut value: Value) -> Result<TrainConfig> {
             merged.insert(field.to_string(), serde_json::from_str(before).expect("OLDER_DEFAULTS holds JSON"));
         }
     }
+    // The parts of a config are flattened into one object, which serde
+    // cannot check for strangers itself.
+    if let Some(unknown) = fields.keys().find(|k| !merged.contains_key(*k) && *k != "recipe") {
+        bail!("a field does not read: unknown field `{unknown}`");
+    }
     merged.extend(std::mem::take(fields));
     serde_json::from_value(Value::Object(merged)).context("a field does not read")
 }
@@ -113,61 +118,64 @@ mod tests {
     #[test]
     fn a_config_round_trips_and_older_ones_take_the_defaults() {
         let mut config = TrainConfig::defaults(TaskKind::Kitting);
-        config.seed = 7;
-        config.skips = Some(false);
+        config.setup.seed = 7;
+        config.net.skips = Some(false);
         let text = to_json(&config);
         assert!(text.contains("\"format\": \"dqrm-run-config\"") && text.contains("\"version\": 13"));
         assert_eq!(from_json(&text).expect("today's file"), config);
         // Version 1, before `skips` existed.
         let v1 = r#"{"task": "stack", "variant": "dqn_rs", "seed": 3, "lr": 0.001}"#;
         let read = from_json(v1).expect("a version 1 file");
-        assert_eq!((read.seed, read.lr, read.skips), (3, 0.001, None));
-        assert_eq!(read.batch_size, TrainConfig::defaults(TaskKind::Stack).batch_size);
+        assert_eq!((read.setup.seed, read.optim.lr, read.net.skips), (3, 0.001, None));
+        assert_eq!(read.optim.batch_size, TrainConfig::defaults(TaskKind::Stack).optim.batch_size);
         // Versions 1 and 2 started every Q at 0, whatever today's default.
-        assert_eq!(read.initial_q, 0.0);
+        assert_eq!(read.loss.initial_q, 0.0);
         let v2 = r#"{"format": "dqrm-run-config", "version": 2, "task": "kitting"}"#;
         let read = from_json(v2).expect("a version 2 file");
-        assert_eq!((read.initial_q, read.lr_warmup, read.mask_invalid, read.lr), (0.0, 0, false, 3e-3));
+        assert_eq!(
+            (read.loss.initial_q, read.optim.lr_warmup, read.explore.mask_invalid, read.optim.lr),
+            (0.0, 0, false, 3e-3)
+        );
         let v3 = r#"{"format": "dqrm-run-config", "version": 3, "task": "kitting"}"#;
         let read = from_json(v3).expect("a version 3 file");
-        assert_eq!(read.initial_q, TrainConfig::defaults(TaskKind::Kitting).initial_q);
+        assert_eq!(read.loss.initial_q, TrainConfig::defaults(TaskKind::Kitting).loss.initial_q);
         // Before version 4 every network had stride 1, at any resolution.
-        assert_eq!((read.stride, TrainConfig::defaults(TaskKind::Kitting).stride), (Some(1), None));
+        assert_eq!((read.net.stride, TrainConfig::defaults(TaskKind::Kitting).net.stride), (Some(1), None));
         let v4 = r#"{"format": "dqrm-run-config", "version": 4, "task": "kitting",
                      "resolution": {"width": 320, "height": 160}}"#;
         let read = from_json(v4).expect("a version 4 file");
         assert_eq!(read.fcn(6).stride, 4);
         // Version 5's fields read from a version 4 file as what it did.
-        let labels = (read.policy_average, read.labels, read.classifier);
+        let labels = (read.loss.policy_average, read.setup.labels, read.setup.classifier);
         assert_eq!(labels, (0.0, crate::config::Labels::Simulator, None));
         // Version 6's from a version 5 file.
         let v5 = r#"{"format": "dqrm-run-config", "version": 5, "task": "stack", "policy_average": 0.9}"#;
         let read = from_json(v5).expect("a version 5 file");
-        assert_eq!((read.policy_average, read.double_q), (0.9, false));
+        assert_eq!((read.loss.policy_average, read.loss.double_q), (0.9, false));
         // Version 7's from a version 6 file.
         let v6 = r#"{"format": "dqrm-run-config", "version": 6, "task": "kitting", "double_q": true}"#;
         let read = from_json(v6).expect("a version 6 file");
-        assert_eq!((read.double_q, read.explore_occupied, read.buffer_demos), (true, 0.0, None));
+        assert_eq!((read.loss.double_q, read.explore.explore_occupied, read.setup.buffer_demos), (true, 0.0, None));
         // Version 8's from a version 7 file: the demonstrated pixel alone exempt.
         let v7 = r#"{"format": "dqrm-run-config", "version": 7, "task": "kitting", "demo_margin": 0.05}"#;
         let read = from_json(v7).expect("a version 7 file");
-        assert_eq!((read.demo_margin, read.demo_margin_radius, read.stem), (0.05, 0.0, None));
+        assert_eq!((read.loss.demo_margin, read.loss.demo_margin_radius, read.net.stem), (0.05, 0.0, None));
         // Version 9's from a version 8 file: ReLUs.
         let v8 = r#"{"format": "dqrm-run-config", "version": 8, "task": "kitting", "stem": 32}"#;
         let read = from_json(v8).expect("a version 8 file");
-        assert_eq!((read.stem, read.leaky_relu), (Some(32), None));
+        assert_eq!((read.net.stem, read.net.leaky_relu), (Some(32), None));
         // Version 10's from a version 9 file: the paper's cup places.
         let v9 = r#"{"format": "dqrm-run-config", "version": 9, "task": "kitting", "leaky_relu": 0.1}"#;
         let read = from_json(v9).expect("a version 9 file");
-        assert_eq!((read.leaky_relu, read.place), (Some(0.1), PlaceAnchor::Cup));
+        assert_eq!((read.net.leaky_relu, read.setup.place), (Some(0.1), PlaceAnchor::Cup));
         // Version 11's from a version 10 file: the first layer alone reads
         // the RM state; with it, every stage reads the 1 + 7 constant channels.
         let v10 = r#"{"format": "dqrm-run-config", "version": 10, "task": "kitting", "place": "block"}"#;
         let read = from_json(v10).expect("a version 10 file");
-        assert_eq!((read.stage_context, read.fcn(11).context), (false, 0));
+        assert_eq!((read.net.stage_context, read.fcn(11).context), (false, 0));
         let v11 = r#"{"format": "dqrm-run-config", "version": 11, "task": "kitting", "stage_context": true}"#;
         let read = from_json(v11).expect("a version 11 file");
-        assert_eq!((read.fcn(11).context, read.lr_final), (8, None));
+        assert_eq!((read.fcn(11).context, read.optim.lr_final), (8, None));
     }
 
     #[test]
@@ -179,15 +187,15 @@ mod tests {
         // Runs shipped before recipes (versions 9 and 4) and a run of the
         // last trainer before them (version 12).
         let shipped = fixture("v9-kitting-shipped.json");
-        assert_eq!((shipped.task, shipped.recipe.clone(), shipped.lr), (TaskKind::Kitting, None, 1e-3));
-        assert_eq!((shipped.leaky_relu, shipped.resolution()), (Some(0.1), dqrm_shared::camera::Resolution::PAPER));
+        assert_eq!((shipped.setup.task, shipped.recipe.clone(), shipped.optim.lr), (TaskKind::Kitting, None, 1e-3));
+        assert_eq!((shipped.net.leaky_relu, shipped.resolution()), (Some(0.1), dqrm_shared::camera::Resolution::PAPER));
         let stack = fixture("v4-stack-shipped.json");
-        assert_eq!((stack.task, stack.policy_average, stack.lr_final), (TaskKind::Stack, 0.0, None));
+        assert_eq!((stack.setup.task, stack.loss.policy_average, stack.optim.lr_final), (TaskKind::Stack, 0.0, None));
         let v12 = fixture("v12-kitting.json");
-        assert_eq!((v12.demo_margin, v12.place, v12.batch_steps), (0.05, PlaceAnchor::Block, 1));
+        assert_eq!((v12.loss.demo_margin, v12.setup.place, v12.optim.batch_steps), (0.05, PlaceAnchor::Block, 1));
         // A version 1 run: the defaults of its day where it says nothing.
         let v1 = fixture("v1-stack.json");
-        assert_eq!((v1.initial_q, v1.mask_invalid, v1.recipe), (0.0, false, None));
+        assert_eq!((v1.loss.initial_q, v1.explore.mask_invalid, v1.recipe), (0.0, false, None));
         // Today's file records the recipe and reads back.
         let mut config = shipped;
         config.recipe = Some(crate::recipe::RecipeId { name: "kitting-320".into(), version: 1 });

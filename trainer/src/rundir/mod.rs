@@ -49,7 +49,7 @@ pub enum NameOf<'a> {
 /// for a cell (sorted like the cells), in the characters and length the
 /// lab server accepts.
 pub fn run_name(config: &TrainConfig, of: NameOf) -> String {
-    let base = format!("{}__{}__s{}", config.task, config.variant, config.seed);
+    let base = format!("{}__{}__s{}", config.setup.task, config.setup.variant, config.setup.seed);
     let name = match of {
         NameOf::Started(stamp) => format!("{base}__{stamp}"),
         NameOf::Cell(index, axes) => {

@@ -61,11 +61,11 @@ fn summary(run: &RunDir, name: &str, config: &TrainConfig) -> anyhow::Result<Run
         latest.as_ref().and_then(|l| checkpoints.iter().find(|c| &c.name == l)).map(|c| c.meta.batch_steps);
     Ok(RunSummary {
         name: name.to_string(),
-        task: config.task,
-        variant: config.variant,
-        seed: config.seed,
+        task: config.setup.task,
+        variant: config.setup.variant,
+        seed: config.setup.seed,
         resolution: config.resolution(),
-        batch_steps_budget: config.batch_steps,
+        batch_steps_budget: config.optim.batch_steps,
         checkpoints: checkpoints.len(),
         latest_checkpoint: latest,
         latest_batch_steps,

@@ -26,7 +26,7 @@ pub struct Selection {
 
 impl Selection {
     fn picks(&self, cell: &Cell) -> bool {
-        self.seeds.as_ref().is_none_or(|seeds| seeds.contains(&cell.config.seed))
+        self.seeds.as_ref().is_none_or(|seeds| seeds.contains(&cell.config.setup.seed))
     }
 }
 

@@ -235,7 +235,10 @@ mod tests {
             ]
         );
         assert_eq!(cells[7].name, "c007__stack__dqrm__s1__demos-10");
-        assert_eq!((cells[5].config.seed, cells[5].config.demos, cells[5].config.batch_steps), (0, 10, 20));
+        assert_eq!(
+            (cells[5].config.setup.seed, cells[5].config.setup.demos, cells[5].config.optim.batch_steps),
+            (0, 10, 20)
+        );
         // The same spec as JSON gives the same cells.
         let json = r#"{"fixed": {"task": "stack", "batch_steps": 20},
                        "axes": {"variant": ["dqn-rs", "dqrm"], "seed": [0, 1], "demos": [1, 10]}}"#;

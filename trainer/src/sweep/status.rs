@@ -56,7 +56,7 @@ pub fn table(sweep: &SweepDir) -> String {
         };
         counts[k] += 1;
         let success = success.map_or("-".to_string(), |s| format!("{:.0}%", 100.0 * s));
-        let budget = cell.config.batch_steps;
+        let budget = cell.config.optim.batch_steps;
         out.push_str(&format!("| {} | {} | {label} | {steps}/{budget} | {success} |\n", cell.index, cell.name));
     }
     let [pending, running, done, failed] = counts;

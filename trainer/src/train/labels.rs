@@ -13,17 +13,19 @@ use crate::config::{Labels, TrainConfig};
 /// checked to be for the run's task and camera.
 pub fn load_labels(config: &TrainConfig, device: &Device) -> Result<Option<Arc<LearnedLabels>>> {
     use dqrm_shared::net::classifier::{ClassifierMeta, CLASSIFIER_META_FILE, CLASSIFIER_WEIGHTS_FILE};
-    let Some(dir) = config.classifier.as_ref().filter(|_| config.labels == Labels::Learned) else { return Ok(None) };
+    let Some(dir) = config.setup.classifier.as_ref().filter(|_| config.setup.labels == Labels::Learned) else {
+        return Ok(None);
+    };
     let read =
         |name: &str| std::fs::read(dir.join(name)).with_context(|| format!("reading {}", dir.join(name).display()));
     let text = String::from_utf8(read(CLASSIFIER_META_FILE)?).context("the classifier's description is not UTF-8")?;
     let meta = ClassifierMeta::from_json(&text).with_context(|| format!("{}", dir.display()))?;
     let (task, res) = (meta.config.task, meta.config.resolution);
-    if task != config.task || res != config.resolution() {
+    if task != config.setup.task || res != config.resolution() {
         bail!(
             "{} classifies {task} at {res}; this run trains {} at {}",
             dir.display(),
-            config.task,
+            config.setup.task,
             config.resolution()
         );
     }

@@ -65,49 +65,50 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
     let started = Instant::now();
     let res = config.resolution();
     let env_config = EnvConfig {
-        horizon: config.horizon,
-        ..EnvConfig::paper(config.task).with_resolution(res).with_place(config.place)
+        horizon: config.setup.horizon,
+        ..EnvConfig::paper(config.setup.task).with_resolution(res).with_place(config.setup.place)
     };
 
     // Demonstrations and the reward machine built from them.
     let demos = load_demos(config, env_config)?;
     let abstract_demos: Vec<_> = demos.iter().map(Episode::abstract_demo).collect();
-    let rm = RewardMachine::from_demonstrations(config.task, config.gamma, &abstract_demos);
+    let rm = RewardMachine::from_demonstrations(config.setup.task, config.loss.gamma, &abstract_demos);
     run.write_rm(&rm.to_json())?;
     eprintln!("reward machine: {} states, {} edges, makespan {:?}", rm.len(), rm.graph.edges.len(), rm.makespan());
 
     // The networks, the optimizer, and where the run stands.
     let device = crate::device::select(config.device)?;
     let train_device = device.clone().autodiff();
-    train_device.seed(config.seed);
+    train_device.seed(config.setup.seed);
     let input = InputSpec {
         resolution: res,
         held_channel: config.held_channel(),
-        rm_states: if config.variant.sees_rm_state() { rm.len() } else { 0 },
+        rm_states: if config.setup.variant.sees_rm_state() { rm.len() } else { 0 },
     };
-    let spec = PolicySpec::new(config.task, config.variant, input, rm, config.mask_invalid)?.with_place(config.place);
+    let spec = PolicySpec::new(config.setup.task, config.setup.variant, input, rm, config.explore.mask_invalid)?
+        .with_place(config.setup.place);
     let net_config = config.fcn(input.channels());
-    let mut net = fixed_bias(PickPlaceNet::new(&net_config, &train_device), config.initial_q);
+    let mut net = fixed_bias(PickPlaceNet::new(&net_config, &train_device), config.loss.initial_q);
     let mut optimizer = crate::train::adam::optimizer();
-    let mut target = (config.target_update_every > 0).then(|| net.valid());
-    let mut average = (config.policy_average > 0.0).then(|| net.valid());
+    let mut target = (config.loss.target_update_every > 0).then(|| net.valid());
+    let mut average = (config.loss.policy_average > 0.0).then(|| net.valid());
     let labels = load_labels(config, &device)?;
     let mut agent = Agent { spec, net: net.valid(), device: device.clone(), labels };
 
     // Replay buffers: the demonstrations' transitions, and exploration.
-    let mut demo_buffer = ReplayBuffer::new(config.demo_buffer);
-    let in_buffer = &demos[..config.buffer_demos.unwrap_or(demos.len()).min(demos.len())];
+    let mut demo_buffer = ReplayBuffer::new(config.optim.demo_buffer);
+    let in_buffer = &demos[..config.setup.buffer_demos.unwrap_or(demos.len()).min(demos.len())];
     eprintln!("demonstration buffer: {} of the {} demonstrations", in_buffer.len(), demos.len());
     for t in in_buffer.iter().flat_map(|d| demo_transitions(&agent, env_config, d)) {
         demo_buffer.push(t);
     }
-    let mut explore_buffer = ReplayBuffer::new(config.explore_buffer);
+    let mut explore_buffer = ReplayBuffer::new(config.optim.explore_buffer);
     let mut explore_log = ExploreLog::default();
-    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(config.setup.seed);
     let mut progress = Progress::default();
     if resume {
         let r = load_latest(run, &train_device, optimizer, &net_config, average.is_some())?;
-        (net, optimizer, progress) = (fixed_bias(r.net, config.initial_q), r.optimizer, r.progress);
+        (net, optimizer, progress) = (fixed_bias(r.net, config.loss.initial_q), r.optimizer, r.progress);
         agent.net = net.valid();
         average = r.average.map(|a| a.valid());
         // A checkpoint without target weights (an older trainer) starts the
@@ -116,33 +117,36 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
         match r.loop_state {
             Some(state) => {
                 rng = state.rng()?;
-                let replayed = state.explore_buffer(&agent, env_config, config.explore_buffer, config.counterfactual);
+                let replayed =
+                    state.explore_buffer(&agent, env_config, config.optim.explore_buffer, config.loss.counterfactual);
                 (explore_buffer, explore_log) = replayed.context("refilling the exploration buffer")?;
             }
             None => {
                 eprintln!("the checkpoint is from a trainer before exact resumes: the run goes on, not bit for bit");
-                rng = ChaCha8Rng::seed_from_u64(config.seed ^ progress.episodes.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+                rng = ChaCha8Rng::seed_from_u64(
+                    config.setup.seed ^ progress.episodes.wrapping_mul(0x9e37_79b9_7f4a_7c15),
+                );
             }
         }
         run.rewind_metrics(progress.batch_steps, progress.episodes)?;
         eprintln!("resuming at batch step {} (episode {})", progress.batch_steps, progress.episodes);
     }
     let step_config = StepConfig {
-        gamma: config.gamma,
-        lr: config.lr,
-        huber_delta: config.huber_delta,
-        mask_invalid: config.mask_invalid,
-        demo_margin: config.demo_margin,
-        demo_margin_radius_px: config.demo_margin_radius / config.resolution().pixel_size(),
-        double_q: config.double_q,
+        gamma: config.loss.gamma,
+        lr: config.optim.lr,
+        huber_delta: config.loss.huber_delta,
+        mask_invalid: config.explore.mask_invalid,
+        demo_margin: config.loss.demo_margin,
+        demo_margin_radius_px: config.loss.demo_margin_radius / config.resolution().pixel_size(),
+        double_q: config.loss.double_q,
     };
     let mut env = Env::new(env_config, explore_seed(0));
-    let pb = bar(config.batch_steps, "train");
+    let pb = bar(config.optim.batch_steps, "train");
     pb.set_position(progress.batch_steps);
     let mut last_eval = None;
     let mut loss_ema = None::<f32>;
 
-    while progress.batch_steps < config.batch_steps {
+    while progress.batch_steps < config.optim.batch_steps {
         // One exploration episode, ε-greedy, with a batch update every
         // `train_every` environment steps.
         let seed = explore_seed(progress.episodes);
@@ -150,9 +154,9 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
         let mut logged = LoggedEpisode { seed, actions: vec![], pushed: 0 };
         let mut u = agent.rm_state(&env);
         let (mut ep_return, mut ep_len) = (0.0f32, 0u32);
-        while !env.is_done() && !agent.stops_at(u) && progress.batch_steps < config.batch_steps {
+        while !env.is_done() && !agent.stops_at(u) && progress.batch_steps < config.optim.batch_steps {
             let (action, _) = agent.explore(&env, u, config.exploration(), &mut rng);
-            let (transitions, next) = explore_transitions(&agent, &mut env, u, action, config.counterfactual)?;
+            let (transitions, next) = explore_transitions(&agent, &mut env, u, action, config.loss.counterfactual)?;
             let reward = transitions.last().expect("the transition itself").reward;
             logged.actions.push(action);
             logged.pushed += transitions.len() as u64;
@@ -160,16 +164,17 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
             (ep_return, ep_len, u) = (ep_return + reward, ep_len + 1, next);
             progress.env_steps += 1;
 
-            if progress.env_steps % config.train_every == 0 {
-                let sample = sample_even(&demo_buffer, &explore_buffer, config.batch_size, &mut rng);
-                let batch = encode_batch(&agent, &sample, demo_share(&demo_buffer, &explore_buffer, config.batch_size));
+            if progress.env_steps % config.optim.train_every == 0 {
+                let sample = sample_even(&demo_buffer, &explore_buffer, config.optim.batch_size, &mut rng);
+                let batch =
+                    encode_batch(&agent, &sample, demo_share(&demo_buffer, &explore_buffer, config.optim.batch_size));
                 let stats;
                 let step_config = StepConfig { lr: config.lr_at(progress.batch_steps), ..step_config };
                 (net, stats) = train_step(net, target.as_ref(), &mut optimizer, &batch, step_config);
                 progress.batch_steps += 1;
                 agent.net = net.valid();
-                average = average.map(|a| blend(a, &agent.net, config.policy_average));
-                if config.target_update_every > 0 && progress.batch_steps % config.target_update_every == 0 {
+                average = average.map(|a| blend(a, &agent.net, config.loss.policy_average));
+                if config.loss.target_update_every > 0 && progress.batch_steps % config.loss.target_update_every == 0 {
                     target = Some(net.valid());
                 }
                 let ema = loss_ema.map_or(stats.loss, |e| 0.9 * e + 0.1 * stats.loss);
@@ -187,7 +192,7 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
             }
         }
         progress.episodes += 1;
-        explore_log.record(logged, config.explore_buffer);
+        explore_log.record(logged, config.optim.explore_buffer);
         let event = Event::Episode(EpisodeMetrics {
             episode_return: ep_return,
             episode_length: ep_len,
@@ -196,19 +201,19 @@ pub fn train(config: &TrainConfig, run: &RunDir, resume: bool) -> Result<Summary
         run.append_metrics(&progress.record(started, event))?;
 
         // Evaluation on held-out seeds, and checkpoints.
-        let finished = progress.batch_steps >= config.batch_steps;
-        if progress.episodes % config.eval_every == 0 || finished {
+        let finished = progress.batch_steps >= config.optim.batch_steps;
+        if progress.episodes % config.eval.eval_every == 0 || finished {
             last_eval =
                 Some(eval_and_log(&policy(&agent, average.as_ref()), env_config, config, run, &progress, started)?);
         }
-        if progress.episodes % config.checkpoint_every == 0 || finished {
+        if progress.episodes % config.eval.checkpoint_every == 0 || finished {
             let loop_state = LoopState::capture(&rng, &explore_buffer, &explore_log);
             let nets = Nets { online: &net, target: target.as_ref(), average: average.as_ref() };
             save(run, config, nets, &optimizer, &agent, &progress, &loop_state)?;
         }
     }
     pb.finish_and_clear();
-    let final_eval = match last_eval.or(final_eval_logged(run, &progress, config.eval_episodes)?) {
+    let final_eval = match last_eval.or(final_eval_logged(run, &progress, config.eval.eval_episodes)?) {
         Some(e) => e,
         None => eval_and_log(&policy(&agent, average.as_ref()), env_config, config, run, &progress, started)?,
     };
@@ -262,7 +267,7 @@ fn eval_and_log(
     started: Instant,
 ) -> Result<EvalResult> {
     let name = checkpoint_name(p.batch_steps);
-    let (result, episodes) = evaluate(agent, env_config, 0..config.eval_episodes, &name);
+    let (result, episodes) = evaluate(agent, env_config, 0..config.eval.eval_episodes, &name);
     run.write_episodes(&format!("eval-{name}.jsonl"), &episodes)?;
     let event = Event::Eval(EvalMetrics {
         success_rate: result.success_rate,
@@ -315,14 +320,14 @@ fn save(
 /// The demonstrations: from files (checked to be at the training
 /// resolution and task) or from the oracle.
 fn load_demos(config: &TrainConfig, env_config: EnvConfig) -> Result<Vec<Episode>> {
-    if config.demos_from.is_empty() {
-        return crate::demos::generate(env_config, config.demo_order, config.demos as u64, 0);
+    if config.setup.demos_from.is_empty() {
+        return crate::demos::generate(env_config, config.setup.demo_order, config.setup.demos as u64, 0);
     }
     let mut out = vec![];
-    for path in &config.demos_from {
+    for path in &config.setup.demos_from {
         for e in crate::files::read_episodes(path)? {
-            if e.task != config.task {
-                bail!("{} holds a {} demonstration; this run trains {}", path.display(), e.task, config.task);
+            if e.task != config.setup.task {
+                bail!("{} holds a {} demonstration; this run trains {}", path.display(), e.task, config.setup.task);
             }
             if e.resolution != env_config.resolution {
                 bail!(
@@ -345,7 +350,7 @@ fn load_demos(config: &TrainConfig, env_config: EnvConfig) -> Result<Vec<Episode
         }
     }
     if out.is_empty() {
-        bail!("no successful demonstrations in {:?}", config.demos_from);
+        bail!("no successful demonstrations in {:?}", config.setup.demos_from);
     }
     Ok(out)
 }
