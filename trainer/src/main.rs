@@ -79,8 +79,8 @@ fn cli() -> clap::Command {
     let fields = recipe::defaults_json(dqrm_shared::task::TaskKind::Stack);
     Cli::command().mut_subcommand("train", |mut train| {
         // In their declared order, which `mut_arg` keeps only that way.
-        let ids: Vec<clap::Id> =
-            train.get_arguments().map(|a| a.get_id().clone()).filter(|id| fields.contains_key(id.as_str())).collect();
+        let setting = |a: &&clap::Arg| fields.contains_key(a.get_id().as_str()) && a.get_action().takes_values();
+        let ids: Vec<clap::Id> = train.get_arguments().filter(setting).map(|a| a.get_id().clone()).collect();
         for id in ids {
             train = train.mut_arg(id, |a| a.hide_default_value(true));
         }

@@ -17,16 +17,16 @@ wasm_bindgen_test_configure!(run_in_browser);
 const GOLDEN: &str = include_str!("golden/episode-hashes.json");
 const META: &str = include_str!(concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../static/runs/stack__dqrm__0__default/checkpoints/step-90/checkpoint.json"
+    "/../static/runs/stack__dqrm__0__default/checkpoints/step-100/checkpoint.json"
 ));
 const WEIGHTS: &[u8] = include_bytes!(concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../static/runs/stack__dqrm__0__default/checkpoints/step-90/model.bpk"
+    "/../static/runs/stack__dqrm__0__default/checkpoints/step-100/model.bpk"
 ));
 const RM: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../static/runs/stack__dqrm__0__default/rm.json"));
 const EPISODES: &str = include_str!(concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../static/runs/stack__dqrm__0__default/episodes/eval-step-90.jsonl"
+    "/../static/runs/stack__dqrm__0__default/episodes/eval-step-100.jsonl"
 ));
 
 #[wasm_bindgen_test]

@@ -52,8 +52,8 @@ mod tests {
         let names: Vec<String> = read.list().runs.into_iter().map(|r| r.name).collect();
         assert_eq!(names, ["kitting__dqrm__0__default", "stack__dqrm__0__default"]);
         let stack = read.run("stack__dqrm__0__default").expect("indexed");
-        assert_eq!(stack.checkpoints.latest.as_deref(), Some("step-90"));
-        assert!(stack.episodes.files.iter().any(|f| f.name == "eval-step-90" && f.episodes == 20));
+        assert_eq!(stack.checkpoints.latest.as_deref(), Some("step-100"));
+        assert!(stack.episodes.files.iter().any(|f| f.name == "eval-step-100" && f.episodes == 20));
     }
 
     #[test]

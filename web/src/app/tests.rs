@@ -52,7 +52,7 @@ fn the_scene_draws_the_static_parts_the_blocks_and_the_arm() {
 const SHIPPED_RUN: &str = "stack__dqrm__0__default";
 const SHIPPED_META: &str = include_str!(concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../static/runs/stack__dqrm__0__default/checkpoints/step-90/checkpoint.json"
+    "/../static/runs/stack__dqrm__0__default/checkpoints/step-100/checkpoint.json"
 ));
 const SHIPPED_RM: &str =
     include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../static/runs/stack__dqrm__0__default/rm.json"));
@@ -64,7 +64,7 @@ fn shipped_policy() -> LoadedPolicy {
     let rm = RewardMachine::from_json(SHIPPED_RM).expect("the shipped rm.json");
     let older = (!meta.is_complete()).then_some((rm, false));
     let spec = meta.policy(older).expect("the description and the RM make a policy");
-    LoadedPolicy { run: SHIPPED_RUN.into(), checkpoint: "step-90".into(), spec }
+    LoadedPolicy { run: SHIPPED_RUN.into(), checkpoint: "step-100".into(), spec }
 }
 
 /// Heatmaps of the current state whose greedy action is `action`.
@@ -85,7 +85,7 @@ fn a_policy_for_another_scene_brings_its_own_and_reads_its_rm() {
     let config = app.timeline.config();
     assert_eq!((config.task, config.resolution, app.timeline.seed()), (TaskKind::Stack, Resolution::PAPER, 7));
     let policy = app.policy.as_ref().expect("loaded");
-    assert_eq!(policy.key(), format!("{SHIPPED_RUN}/step-90"));
+    assert_eq!(policy.key(), format!("{SHIPPED_RUN}/step-100"));
     let input = policy.input(app.timeline.env()).expect("the policy reads this scene");
     assert_eq!(input.len(), policy.spec.input.len());
     let (rm, _, caption) = app.rm_view().expect("the policy's RM");
