@@ -195,7 +195,11 @@ pub(crate) mod tests {
 
     /// The oracle's stacking episode from `seed` at `resolution`.
     pub(crate) fn oracle_episode_at(seed: u64, resolution: Resolution) -> Episode {
-        let config = EnvConfig::paper(TaskKind::Stack).with_resolution(resolution);
+        oracle_episode_in(EnvConfig::paper(TaskKind::Stack).with_resolution(resolution), seed)
+    }
+
+    /// A stacking oracle's episode in the scenes of `config`.
+    pub(crate) fn oracle_episode_in(config: EnvConfig, seed: u64) -> Episode {
         let mut env = Env::new(config, seed);
         let mut oracle = dqrm_shared::oracle::oracle(TaskKind::Stack, OracleOrder::Fixed, seed);
         rollout(&mut env, oracle.as_mut(), seed, Source::Oracle { order: OracleOrder::Fixed })

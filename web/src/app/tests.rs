@@ -2,7 +2,7 @@ use dqrm_shared::net::checkpoint::CheckpointMeta;
 use dqrm_shared::rm::RewardMachine;
 
 use super::*;
-use crate::timeline::tests::{oracle_episode as oracle, oracle_episode_at};
+use crate::timeline::tests::{oracle_episode as oracle, oracle_episode_in};
 
 #[test]
 fn a_demonstration_by_clicks_is_uploadable_and_builds_an_rm() {
@@ -114,8 +114,8 @@ fn a_policy_placing_by_the_block_brings_scenes_that_do() {
 
 #[test]
 fn autoplay_acts_greedily_once_the_heatmaps_are_in_and_the_arm_has_stopped() {
-    // The shipped policy's scenes are at its resolution, 320×160.
-    let episode = oracle_episode_at(1, Resolution::PAPER);
+    // The shipped policy's scenes: its resolution, 320×160, and its place primitive.
+    let episode = oracle_episode_in(shipped_policy().spec.env_config(), 1);
     let actions: Vec<_> = episode.actions().collect();
     let mut app = App::new(TaskKind::Stack, Resolution::SMALL, 1);
     app.set_policy(shipped_policy());
