@@ -2,9 +2,10 @@
 # Trains the default runs shipped in static/runs/<task>__dqrm__0__default/
 # with the project's own training command. Each run evaluates (on test seeds
 # 0-19) and checkpoints as its recipe says; of the checkpoints saved where
-# it evaluated, the one with the best evaluation is kept (the others and the optimizer state are left
-# out), `latest` names it, and eval.json measures it on 100 other test seeds
-# (20-119). The run's config, RM, metrics, plots and the kept checkpoint's
+# it evaluated, the one with the best evaluation is kept (the others and
+# the optimizer state are left out), `latest` names it, and eval.json
+# measures it on 100 other test seeds (20-119). The run's config, RM,
+# metrics, plots and the kept checkpoint's
 # evaluation episodes ship with it, so the lab shows how it was trained.
 #   bash scripts/make-defaults.sh [stack|kitting]...   (default: both)
 # Training runs stay under out/default-runs/; REUSE=1 packages the runs
