@@ -79,10 +79,15 @@ fn cli() -> clap::Command {
     let fields = recipe::defaults_json(dqrm_shared::task::TaskKind::Stack);
     Cli::command().mut_subcommand("train", |mut train| {
         // In their declared order, which `mut_arg` keeps only that way.
-        let setting = |a: &&clap::Arg| fields.contains_key(a.get_id().as_str()) && a.get_action().takes_values();
+        // Every setting, flags too (clap asserts a flag has no default to
+        // hide), so that their headings keep their order.
+        let setting = |a: &&clap::Arg| fields.contains_key(a.get_id().as_str());
         let ids: Vec<clap::Id> = train.get_arguments().filter(setting).map(|a| a.get_id().clone()).collect();
         for id in ids {
-            train = train.mut_arg(id, |a| a.hide_default_value(true));
+            train = train.mut_arg(id, |a| {
+                let takes_values = a.get_action().takes_values();
+                a.hide_default_value(takes_values)
+            });
         }
         train
     })

@@ -72,7 +72,7 @@ fn train_starts_from_the_recipe_that_holds_for_its_task_and_camera() {
 #[test]
 fn train_help_has_headings_and_says_what_settings_do() {
     let help = stdout(&trainer(&["train", "--help"]));
-    for heading in [
+    let headings = [
         "Task and demonstrations:",
         "Network:",
         "Acting and exploration:",
@@ -80,9 +80,9 @@ fn train_help_has_headings_and_says_what_settings_do() {
         "Loss and targets:",
         "Evaluation and checkpoints:",
         "Device:",
-    ] {
-        assert!(help.lines().any(|l| l == heading), "{heading} in {help}");
-    }
+    ];
+    let at: Vec<Option<usize>> = headings.iter().map(|h| help.lines().position(|l| l == *h)).collect();
+    assert!(at.iter().all(Option::is_some) && at.windows(2).all(|w| w[0] < w[1]), "{headings:?} in order: {help}");
     assert!(!help.contains("RESULTS") && !help.contains("docs/"), "{help}");
     let dated = help
         .split(|c: char| !c.is_ascii_digit() && c != '-')

@@ -56,7 +56,7 @@ pub struct Args {
     /// while training, and after it until interrupted.
     #[arg(long)]
     serve: bool,
-    #[command(flatten)]
+    #[command(flatten, next_help_heading = "Lab server (with --serve)")]
     server: crate::serve::Options,
     #[command(flatten)]
     config: TrainConfig,
