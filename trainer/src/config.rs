@@ -36,15 +36,6 @@ pub enum DeviceKind {
     Wgpu,
 }
 
-impl std::fmt::Display for DeviceKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-        f.write_str(match self {
-            Self::Flex => "flex",
-            Self::Wgpu => "wgpu",
-        })
-    }
-}
-
 /// How ε-greedy explores ([`TrainConfig::epsilon`],
 /// [`TrainConfig::explore_occupied`]).
 #[derive(Clone, Copy, Debug, PartialEq)]

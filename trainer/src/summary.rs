@@ -167,6 +167,22 @@ fn group(label: &str, runs: &[&RunCurve], level: f64) -> Group {
     }
 }
 
+/// The floor a run that reached the level must stay at to "hold"
+/// (`trainer compare --hold`'s default, `trainer recipes`' lines).
+pub const HOLD_FLOOR: f64 = 0.8;
+
+impl Group {
+    /// How many runs reached the level and never fell below `floor` after
+    /// it; `None` in summaries written before `lowest_after_level`.
+    pub fn held(&self, floor: f64) -> Option<usize> {
+        if self.lowest_after_level.len() != self.runs.len() {
+            return None;
+        }
+        let held = |(first, low): &(&Option<u64>, &Option<f64>)| first.is_some() && low.is_none_or(|l| l >= floor);
+        Some(self.first_at_level.iter().zip(&self.lowest_after_level).filter(held).count())
+    }
+}
+
 /// The lowest evaluation after the first at or above `level`.
 pub fn lowest_after(points: &[(u64, f64)], level: f64) -> Option<f64> {
     let first = points.iter().position(|p| p.1 >= level)?;

@@ -38,7 +38,7 @@ pub struct Args {
     level: f64,
     /// The table counts the runs whose every evaluation after first
     /// reaching `--level` stayed at or above this.
-    #[arg(long, default_value_t = 0.8)]
+    #[arg(long, default_value_t = crate::summary::HOLD_FLOOR)]
     hold: f64,
     /// Draw each run's re-evaluation on these test seeds (`trainer reeval`,
     /// e.g. `1000-1199`) instead of its in-run evaluations.
@@ -139,14 +139,8 @@ fn table(summary: &Summary, hold: f64) -> String {
         let reached = g.first_at_level.iter().filter(|f| f.is_some()).count();
         let lowest: Vec<String> =
             g.lowest_after_level.iter().map(|l| l.map_or("-".to_string(), |v| format!("{:.0}%", 100.0 * v))).collect();
-        let held = g
-            .first_at_level
-            .iter()
-            .zip(&g.lowest_after_level)
-            .filter(|(f, l)| f.is_some() && l.is_none_or(|v| v >= hold))
-            .count();
         // A version 1 summary has no lowest evaluations to count.
-        let held = if g.lowest_after_level.is_empty() { "-".to_string() } else { format!("{held} of {reached}") };
+        let held = g.held(hold).map_or("-".to_string(), |held| format!("{held} of {reached}"));
         out.push_str(&format!(
             "| {} | {} | {:.0}% | {} | {} | {held} |\n",
             g.label,

@@ -40,10 +40,10 @@ pub fn run(args: Args) -> Result<()> {
 fn list() -> Result<()> {
     println!("{:<16} {:<8} {:<10} {:<8} purpose", "recipe", "task", "camera", "default");
     for recipe in embedded() {
-        let (task, camera) = task_and_camera(&recipe)?;
+        let (task, camera) = task_and_camera(recipe)?;
         let default = if recipe.default { "yes" } else { "" };
         println!("{:<16} {task:<8} {camera:<10} {default:<8} {}", recipe.name, recipe.about);
-        println!("{:<16} backed by: {}", "", backing_line(&recipe)?);
+        println!("{:<16} backed by: {}", "", backing_line(recipe)?);
     }
     println!(
         "\n`trainer train --task T [--resolution R]` starts from the default recipe of T at R (64x32 without it);"

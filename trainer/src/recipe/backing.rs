@@ -6,7 +6,8 @@ use anyhow::{Context, Result};
 use serde::Deserialize;
 
 use super::{Recipe, SUMMARIES};
-use crate::summary::{Group, Summary};
+use crate::rundir::reeval::TestSeeds;
+use crate::summary::{Group, Summary, HOLD_FLOOR};
 
 /// A group of runs of a committed summary (`docs/results/SUMMARY/`).
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -20,9 +21,6 @@ pub struct Backing {
     #[serde(default)]
     pub from: Option<u64>,
 }
-
-/// The floor a run that reached the level must stay at to "hold".
-pub const HOLD_FLOOR: f64 = 0.8;
 
 impl Backing {
     /// The summary's group, from the embedded summaries.
@@ -53,19 +51,17 @@ pub fn backing_line(recipe: &Recipe) -> Result<String> {
     for b in &recipe.backed_by {
         let (summary, group) = b.group()?;
         level = summary.level;
-        scenes = summary.test_seeds.as_deref().and_then(count_seeds).or(scenes);
+        scenes =
+            summary.test_seeds.as_deref().and_then(|s| s.parse::<TestSeeds>().ok()).map(TestSeeds::count).or(scenes);
         budget = budget.max(group.curve.last().map_or(0, |p| p.batch_step));
         seeds += group.runs.len();
         let reached_here: Vec<u64> = group.first_at_level.iter().flatten().copied().collect();
         reached += reached_here.len();
         firsts.extend(reached_here);
-        held_known &= group.lowest_after_level.len() == group.runs.len();
-        held += group
-            .first_at_level
-            .iter()
-            .zip(&group.lowest_after_level)
-            .filter(|(first, low)| first.is_some() && low.is_none_or(|l| l >= HOLD_FLOOR))
-            .count();
+        match group.held(HOLD_FLOOR) {
+            Some(n) => held += n,
+            None => held_known = false,
+        }
         if let Some(from) = b.from {
             let after: Vec<f64> = group.curve.iter().filter(|p| p.batch_step >= from).map(|p| p.mean).collect();
             if !after.is_empty() {
@@ -96,10 +92,4 @@ pub fn backing_line(recipe: &Recipe) -> Result<String> {
     }
     line.push_str(&format!(" ({})", parts.join(" + ")));
     Ok(line)
-}
-
-/// How many seeds `A-B` names.
-fn count_seeds(range: &str) -> Option<u64> {
-    let (a, b) = range.split_once('-')?;
-    Some(b.trim().parse::<u64>().ok()? + 1 - a.trim().parse::<u64>().ok()?)
 }

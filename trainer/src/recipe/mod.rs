@@ -132,18 +132,19 @@ impl Recipe {
     }
 }
 
-/// Every embedded recipe, by name.
-pub fn embedded() -> Vec<Recipe> {
-    RECIPES
-        .iter()
-        .map(|(file, text)| Recipe::parse(text, &format!("recipes/{file}")).expect("embedded recipes parse (tested)"))
-        .collect()
+/// Every embedded recipe, parsed once.
+pub fn embedded() -> &'static [Recipe] {
+    static PARSED: std::sync::OnceLock<Vec<Recipe>> = std::sync::OnceLock::new();
+    PARSED.get_or_init(|| {
+        let parse = |(file, text): &(&str, &str)| Recipe::parse(text, &format!("recipes/{file}"));
+        RECIPES.iter().map(|r| parse(r).expect("embedded recipes parse (tested)")).collect()
+    })
 }
 
 /// An embedded recipe by name, or a recipe file by path.
 pub fn load(name_or_path: &str) -> Result<Recipe> {
-    if let Some(recipe) = embedded().into_iter().find(|r| r.name == name_or_path) {
-        return Ok(recipe);
+    if let Some(recipe) = embedded().iter().find(|r| r.name == name_or_path) {
+        return Ok(recipe.clone());
     }
     let path = Path::new(name_or_path);
     if path.extension().is_some_and(|e| e == "toml") || path.exists() {
@@ -152,7 +153,7 @@ pub fn load(name_or_path: &str) -> Result<Recipe> {
         recipe.dir = path.parent().map(Path::to_path_buf);
         return Ok(recipe);
     }
-    let names: Vec<String> = embedded().into_iter().map(|r| r.name).collect();
+    let names: Vec<&str> = embedded().iter().map(|r| r.name.as_str()).collect();
     bail!("no recipe {name_or_path:?}: use one of {} (`trainer recipes`) or a recipe file's path", names.join(", "))
 }
 

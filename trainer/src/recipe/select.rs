@@ -14,11 +14,12 @@ use crate::config::TrainConfig;
 
 /// The recipe `trainer train --task TASK --resolution RES` starts from.
 pub fn default_for(task: TaskKind, res: Resolution) -> Option<Recipe> {
-    embedded().into_iter().find(|r| {
+    let fits = |r: &&Recipe| {
         r.default
             && r.resolved_task().ok().flatten() == Some(task)
             && r.config(None).is_ok_and(|c| c.resolution() == res)
-    })
+    };
+    embedded().iter().find(fits).cloned()
 }
 
 /// What the command line says beyond the recipe.

@@ -15,7 +15,7 @@ fn given(fields: &[&str]) -> BTreeSet<String> {
 fn every_recipe_resolves_to_a_valid_config_named_as_its_file() {
     let recipes = embedded();
     assert!(recipes.len() >= 9, "{} recipes", recipes.len());
-    for r in &recipes {
+    for r in recipes {
         assert_eq!(r.source, format!("recipes/{}.toml", r.name), "a recipe is named as its file");
         assert!(r.version >= 1 && !r.about.is_empty() && !r.about.contains('\n'), "{}", r.name);
         for task in [TaskKind::Stack, TaskKind::Kitting] {
@@ -33,8 +33,8 @@ fn every_recipe_resolves_to_a_valid_config_named_as_its_file() {
 fn each_task_and_camera_has_one_default_and_it_is_backed_by_a_committed_summary() {
     for task in [TaskKind::Stack, TaskKind::Kitting] {
         for res in [Resolution::SMALL, Resolution::HALF, Resolution::PAPER] {
-            let defaults: Vec<Recipe> = embedded()
-                .into_iter()
+            let defaults: Vec<&Recipe> = embedded()
+                .iter()
                 .filter(|r| r.default && r.resolved_task().ok().flatten() == Some(task))
                 .filter(|r| r.config(None).expect("resolves").resolution() == res)
                 .collect();
@@ -53,7 +53,7 @@ fn each_task_and_camera_has_one_default_and_it_is_backed_by_a_committed_summary(
             let (_, group) = b.group().unwrap_or_else(|e| panic!("{}: {e:#}", r.name));
             assert!(!group.runs.is_empty());
         }
-        backing_line(&r).expect("a line");
+        backing_line(r).expect("a line");
     }
 }
 

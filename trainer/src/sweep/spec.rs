@@ -111,10 +111,8 @@ impl Spec {
 
     /// Every cell, in order, each config validated.
     pub fn cells(&self) -> Result<Vec<Cell>> {
-        let fields: BTreeSet<String> = match serde_json::to_value(TrainConfig::defaults(TaskKind::Stack))? {
-            Value::Object(fields) => fields.into_iter().map(|(k, _)| k).collect(),
-            _ => unreachable!("a config serialises to an object"),
-        };
+        let fields: BTreeSet<String> =
+            crate::recipe::defaults_json(TaskKind::Stack).into_iter().map(|(k, _)| k).collect();
         let known = |name: &str, what: &str| {
             match fields.contains(name) {
             true => Ok(()),
@@ -151,9 +149,7 @@ impl Spec {
                 Some(r) => r.config(Some(task))?,
                 None => TrainConfig::defaults(task),
             };
-            let Value::Object(mut config) = serde_json::to_value(start)? else {
-                unreachable!("a config serialises to an object")
-            };
+            let mut config = crate::recipe::fields_of(&start);
             config.extend(fields);
             let config: TrainConfig = serde_json::from_value(Value::Object(config))
                 .with_context(|| format!("cell {index} ({}) is not a valid config", describe(&point)))?;

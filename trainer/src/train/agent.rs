@@ -19,7 +19,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::buffer::Transition;
-pub use crate::config::Exploration;
+use crate::config::Exploration;
 use crate::rundir::CheckpointDir;
 
 /// A greedy agent over a (non-autodiff) network.
